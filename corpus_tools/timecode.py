@@ -1,0 +1,97 @@
+"""SMPTE 29.97 drop-frame timecode: labels, frame numbers and seconds.
+
+The DV camera and the Vicon system share one timecode generator running NTSC drop-frame
+time. A label ``HH:MM:SS;FF`` names a frame on that timeline; the label skips frame numbers
+00 and 01 at the start of every minute except minutes divisible by ten, so that the labels
+keep pace with the wall clock although the picture runs at 30000/1001 frames per second.
+
+We compute it here rather than through the ``timecode`` package because its real-time
+conversions are off by one frame (DESIGN.md, known pitfalls) and the arithmetic is short
+enough to test exhaustively: frame ``n`` of the timeline lies at ``n * 1001 / 30000`` s.
+"""
+
+from __future__ import annotations
+
+import re
+from fractions import Fraction
+
+from corpus_tools.errors import CorpusError
+
+FRAME_RATE = Fraction(30000, 1001)
+"""Video frames per second on the NTSC timeline."""
+
+FRAME_DURATION = Fraction(1001, 30000)
+"""Seconds per video frame."""
+
+NOMINAL_FPS = 30
+FRAMES_PER_10_MINUTES = 17982  # 10 * 60 * 30 - 9 * 2
+FRAMES_PER_MINUTE = 1798  # a minute with two labels dropped
+FRAMES_PER_DAY = 2589408  # 24 * 6 * 17982
+
+_LABEL = re.compile(r"^(\d{2}):(\d{2}):(\d{2});(\d{2})$")
+
+
+def parse_timecode(label: str, *, where: str | None = None) -> int:
+    """Return the frame number of a drop-frame label ``HH:MM:SS;FF``.
+
+    ``where`` names the file and line for the error message. Labels that drop-frame
+    counting skips (``00:01:00;00``), out-of-range fields and non-drop-frame labels
+    (``00:01:00:00``) are refused.
+    """
+    match = _LABEL.match(label.strip()) if isinstance(label, str) else None
+    if match is None:
+        raise CorpusError(
+            f"malformed timecode {label!r}: expected drop-frame HH:MM:SS;FF",
+            item=where,
+        )
+    hours, minutes, seconds, frames = (int(g) for g in match.groups())
+    if hours > 23 or minutes > 59 or seconds > 59 or frames > 29:
+        raise CorpusError(f"timecode {label!r} has a field out of range", item=where)
+    if seconds == 0 and frames < 2 and minutes % 10 != 0:
+        raise CorpusError(
+            f"timecode {label!r} does not exist in drop-frame counting "
+            "(frames 00 and 01 are skipped at the start of this minute)",
+            item=where,
+        )
+    total_minutes = 60 * hours + minutes
+    nominal = ((hours * 60 + minutes) * 60 + seconds) * NOMINAL_FPS + frames
+    return nominal - 2 * (total_minutes - total_minutes // 10)
+
+
+def format_timecode(frame: int) -> str:
+    """Return the drop-frame label of timeline frame ``frame`` (wraps at 24 hours)."""
+    if frame < 0:
+        raise CorpusError(f"negative timecode frame number {frame}")
+    frame = int(frame) % FRAMES_PER_DAY
+    tens, rest = divmod(frame, FRAMES_PER_10_MINUTES)
+    skipped = 18 * tens
+    if rest >= 2:
+        skipped += 2 * ((rest - 2) // FRAMES_PER_MINUTE)
+    nominal = frame + skipped
+    frames = nominal % NOMINAL_FPS
+    seconds = nominal // NOMINAL_FPS % 60
+    minutes = nominal // (NOMINAL_FPS * 60) % 60
+    hours = nominal // (NOMINAL_FPS * 3600)
+    return f"{hours:02d}:{minutes:02d}:{seconds:02d};{frames:02d}"
+
+
+def frame_to_seconds(frame: int | float) -> float:
+    """Seconds from timeline frame 0 to the start of ``frame``."""
+    return float(frame) * 1001.0 / 30000.0
+
+
+def seconds_to_frame(seconds: float) -> float:
+    """Fractional timeline frame at ``seconds``."""
+    return float(seconds) * 30000.0 / 1001.0
+
+
+def audio_samples_for_frames(n_frames: int, rate_hz: int = 48000) -> int:
+    """Audio samples spanned by ``n_frames`` video frames from a frame boundary.
+
+    At 48 kHz five frames hold exactly 8008 samples (1601.6 per frame). A clip of ``n``
+    frames gets ``floor(n * 8008 / 5 + 1/2)``: the samples whose start instants lie in
+    ``[0, n * 1001/30000)`` rounded to the nearest sample, the one documented rule
+    every stage uses so that the lengths of audio and video always agree.
+    """
+    exact = Fraction(n_frames) * FRAME_DURATION * rate_hz
+    return int(exact + Fraction(1, 2))
