@@ -1,0 +1,1 @@
+"""The sample session: a synthetic raw session with its ground truth (speech, acoustics, motion)."""
