@@ -1,0 +1,673 @@
+"""NTSC DV files: write, probe, read per-frame timecode, cut by frames, decode audio.
+
+A DV file here is a raw DIF stream of NTSC (525/60) DV25 frames of exactly
+:data:`DV_FRAME_BYTES` bytes each: frame ``k`` is bytes ``[k * 120000, (k + 1) * 120000)``.
+That fixed size is what makes clips exact and cheap: a clip is a byte range of whole frames,
+so :func:`cut_dv` copies bytes and never re-encodes or remuxes (a remux with ffmpeg rewrites
+every frame's timecode and the recording date, see DESIGN.md).
+
+Timecode is read from every frame's subcode pack (0x13) by :mod:`corpus_tools.io.dv_dif`,
+never from ffmpeg, which only reports the first frame's.
+
+Audio clock. NTSC DV audio at 48 kHz is locked to the picture: frames carry 1600, 1602,
+1602, 1602, 1602 samples (8008 per 5 frames, 1601.6 per frame on average). ffmpeg's DV
+muxer puts 1600 samples in file frame 0, so it needs ``muxer_audio_samples(n)`` samples
+(<= ``audio_samples_for_frames(n)``) for ``n`` frames; decoding gives back exactly the
+samples written, concatenated frame by frame. The audio of a file is one continuous
+signal: decoded sample ``i`` lies at ``i / 48000`` s after the start of the file's frame
+0. By the project's rule (:func:`corpus_tools.timecode.audio_samples_for_frames`) frame
+``k`` starts at sample ``audio_samples_for_frames(k)`` and ``n`` frames span
+``audio_samples_for_frames(n)`` samples; :func:`read_dv_audio` returns exactly that span
+(padding with zeros past the end of the decoded audio, which is at most 2 samples short
+of ``audio_samples_for_frames(n_frames)``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import tempfile
+import wave
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+from corpus_tools.atomic import atomic_path
+from corpus_tools.errors import CorpusError
+from corpus_tools.io import dv_dif
+from corpus_tools.io.dv_dif import DV_FRAME_BYTES, encode_timecode_pack, open_dif
+from corpus_tools.timecode import (
+    FRAME_RATE,
+    FRAMES_PER_DAY,
+    audio_samples_for_frames,
+    format_timecode,
+    parse_timecode,
+)
+
+__all__ = [
+    "AUDIO_RATE_HZ",
+    "DV_FRAME_BYTES",
+    "HEIGHT",
+    "WIDTH",
+    "DvInfo",
+    "cut_dv",
+    "extract_dv_from_avi",
+    "iter_dv_audio",
+    "muxer_audio_samples",
+    "probe_dv",
+    "read_dv_audio",
+    "read_frame_audio_samples",
+    "read_frame_timecodes",
+    "render_test_pattern",
+    "set_frame_timecodes",
+    "write_dv",
+]
+
+WIDTH = 720
+HEIGHT = 480
+AUDIO_RATE_HZ = 48000
+AUDIO_CHANNELS = 2
+_BYTES_PER_SAMPLE = 2 * AUDIO_CHANNELS  # int16 stereo
+
+
+@dataclass(frozen=True)
+class DvInfo:
+    """What :func:`probe_dv` learns from an NTSC DV file's DIF headers.
+
+    Attributes
+    ----------
+    path
+        The file probed.
+    system
+        ``"NTSC"`` (525/60; PAL files are refused).
+    width, height
+        Picture size in pixels (720 x 480).
+    frame_rate
+        Base frame rate in frames per second, ``Fraction(30000, 1001)``.
+    n_frames
+        Whole 120,000-byte frames in the file.
+    first_timecode, last_timecode
+        Drop-frame labels ``HH:MM:SS;FF`` of the first and last frame.
+    first_tc_frame
+        Timeline frame number of the first frame (drop-frame counting).
+    discontinuities
+        Frame indices ``k >= 1`` whose timecode is not the previous frame's plus one
+        (wrapping at 24 hours). Empty for a continuous recording.
+    audio_rate_hz, audio_channels, audio_bits
+        Audio format from the AAUX source pack (0 if the file has no audio packs).
+    recording_date
+        ISO 8601 recording date/time of the first frame (VAUX packs 0x62/0x63), or None.
+    """
+
+    path: str
+    system: str
+    width: int
+    height: int
+    frame_rate: Fraction
+    n_frames: int
+    first_timecode: str
+    last_timecode: str
+    first_tc_frame: int
+    discontinuities: tuple[int, ...]
+    audio_rate_hz: int
+    audio_channels: int
+    audio_bits: int
+    recording_date: str | None
+
+    @property
+    def duration_s(self) -> float:
+        """Seconds spanned by the frames: ``n_frames * 1001 / 30000``."""
+        return float(self.n_frames / self.frame_rate)
+
+
+def _ffmpeg() -> str:
+    import imageio_ffmpeg
+
+    return imageio_ffmpeg.get_ffmpeg_exe()
+
+
+def _ffmpeg_env() -> dict[str, str]:
+    # UTC so that any date ffmpeg derives from metadata does not depend on the machine.
+    return {**os.environ, "TZ": "UTC"}
+
+
+def muxer_audio_samples(n_frames: int) -> int:
+    """Samples ffmpeg's DV muxer consumes for ``n_frames`` frames (1600, then 4 x 1602).
+
+    Frame ``k`` of a file written by ffmpeg holds 1600 samples if ``k % 5 == 0`` and 1602
+    otherwise, so this is ``8008 * (n // 5) + (1600 + 1602 * (n % 5 - 1) if n % 5 else 0)``.
+    It is at most 2 samples below ``audio_samples_for_frames(n_frames)``.
+    """
+    q, r = divmod(int(n_frames), 5)
+    return 8008 * q + (1600 + 1602 * (r - 1) if r else 0)
+
+
+# --------------------------------------------------------------------------- reading
+
+
+def read_frame_timecodes(path: str | os.PathLike[str]) -> np.ndarray:
+    """Timeline frame number (int64, drop-frame counting) of every frame of a DV file.
+
+    Read from each frame's subcode timecode pack (0x13); vectorised over a read-only
+    memory map, so the cost is one page per frame (about 0.1-0.3 s for 90,000 frames
+    from the page cache). Numbers are in ``[0, 2589408)``: a recording that crosses
+    midnight wraps to 0.
+
+    Raises
+    ------
+    CorpusError
+        The file is not NTSC DV, or a frame has no or an invalid timecode.
+    """
+    dif = open_dif(path)
+    packs, found = dv_dif.timecode_packs(dif)
+    return dv_dif.decode_timecodes(packs, found, path=dif.path)
+
+
+def _discontinuities(tc: np.ndarray) -> tuple[int, ...]:
+    step = np.diff(tc) % FRAMES_PER_DAY
+    return tuple(int(k) + 1 for k in np.flatnonzero(step != 1))
+
+
+def probe_dv(path: str | os.PathLike[str]) -> DvInfo:
+    """Check an NTSC DV file and describe it, reading only the DIF headers.
+
+    Raises
+    ------
+    CorpusError
+        Refusals, each naming the file: not a DV file (no DIF header, e.g. a WAV renamed
+        ``.dv``), DV in AVI (use :func:`extract_dv_from_avi`), PAL DV, a file cut
+        mid-frame, a wrong frame size, frames without (or with invalid or non-drop-frame)
+        timecode.
+    """
+    dif = open_dif(path)
+    packs, found = dv_dif.timecode_packs(dif)
+    tc = dv_dif.decode_timecodes(packs, found, path=dif.path)
+    as_packs, as_found = dv_dif.audio_source_packs(dif)
+    rate, channels, bits = dv_dif.audio_format(as_packs, as_found)
+    return DvInfo(
+        path=dif.path,
+        system="NTSC",
+        width=WIDTH,
+        height=HEIGHT,
+        frame_rate=FRAME_RATE,
+        n_frames=dif.n_frames,
+        first_timecode=format_timecode(int(tc[0])),
+        last_timecode=format_timecode(int(tc[-1])),
+        first_tc_frame=int(tc[0]),
+        discontinuities=_discontinuities(tc),
+        audio_rate_hz=rate,
+        audio_channels=channels,
+        audio_bits=bits,
+        recording_date=dv_dif.recording_datetime(dif),
+    )
+
+
+def read_frame_audio_samples(path: str | os.PathLike[str]) -> np.ndarray:
+    """Audio samples (per channel) carried by each frame, int64 (n_frames,), from AAUX.
+
+    For locked 48 kHz NTSC audio the values cycle 1600/1602 (8008 per 5 frames); the
+    decoded audio of frames ``[a, b)`` has ``counts[a:b].sum()`` samples.
+    """
+    dif = open_dif(path)
+    packs, found = dv_dif.audio_source_packs(dif)
+    return dv_dif.audio_samples_per_frame(packs, found, path=dif.path)
+
+
+def _check_48k(dif: dv_dif.DifFile) -> np.ndarray:
+    packs, found = dv_dif.audio_source_packs(dif)
+    rate, channels, bits = dv_dif.audio_format(packs, found)
+    if (rate, channels, bits) != (AUDIO_RATE_HZ, AUDIO_CHANNELS, 16):
+        raise CorpusError(
+            f"DV audio is {rate} Hz, {channels} channels, {bits}-bit; expected 48000 Hz "
+            "stereo 16-bit",
+            path=dif.path,
+        )
+    return dv_dif.audio_samples_per_frame(packs, found, path=dif.path)
+
+
+def _decode_cmd(path: str, byte_start: int, byte_end: int) -> list[str]:
+    src = f"subfile,,start,{byte_start},end,{byte_end},,:file:{os.path.abspath(path)}"
+    return [
+        _ffmpeg(),
+        "-hide_banner",
+        "-nostdin",
+        "-loglevel",
+        "error",
+        "-f",
+        "dv",
+        "-i",
+        src,
+        "-map",
+        "0:a:0",
+        "-c:a",
+        "pcm_s16le",
+        "-f",
+        "s16le",
+        "pipe:1",
+    ]
+
+
+def _decode_range(dif: dv_dif.DifFile, first: int, stop: int) -> np.ndarray:
+    """Decoded int16 (m, 2) audio of frames ``[first, stop)``, m = their AAUX counts."""
+    proc = subprocess.run(
+        _decode_cmd(dif.path, first * DV_FRAME_BYTES, stop * DV_FRAME_BYTES),
+        capture_output=True,
+        env=_ffmpeg_env(),
+        check=False,
+    )
+    if proc.returncode != 0:
+        raise CorpusError(
+            "ffmpeg could not decode the DV audio: "
+            + proc.stderr.decode(errors="replace").strip()[-500:],
+            path=dif.path,
+        )
+    return np.frombuffer(proc.stdout, dtype="<i2").reshape(-1, AUDIO_CHANNELS)
+
+
+def read_dv_audio(
+    path: str | os.PathLike[str], start_frame: int = 0, n_frames: int | None = None
+) -> np.ndarray:
+    """Audio of ``n_frames`` frames from ``start_frame``: int16 (n, 2), 48 kHz.
+
+    Sample 0 is the start of ``start_frame``, i.e. sample
+    ``audio_samples_for_frames(start_frame)`` of the whole file's decoded audio, and
+    ``n = audio_samples_for_frames(n_frames)`` (the project's rule). Only the frames
+    needed (plus one on each side) are decoded: the byte range is handed to ffmpeg
+    through its ``subfile`` protocol, so the cost does not grow with the take. Where the
+    span runs past the decoded audio (at most 2 samples at the end of the file, since
+    ffmpeg-written frame 0 carries 1600 samples, not 1601.6) it is padded with zeros.
+
+    Raises
+    ------
+    CorpusError
+        Not NTSC DV, audio not 48 kHz stereo 16-bit, or a frame range outside the file.
+    """
+    dif = open_dif(path)
+    total = dif.n_frames
+    if n_frames is None:
+        n_frames = total - start_frame
+    _check_range(dif.path, total, start_frame, n_frames)
+    counts = _check_48k(dif)
+    starts = np.concatenate([[0], np.cumsum(counts)])  # decoded-sample index of frame k
+    want0 = audio_samples_for_frames(start_frame)
+    want_n = audio_samples_for_frames(n_frames)
+    want1 = want0 + want_n
+    # Frames whose samples cover [want0, want1): the rule and the frame boundaries differ
+    # by at most 2 samples, so one extra frame on each side always suffices.
+    first = max(int(np.searchsorted(starts, want0, side="right")) - 1, 0)
+    stop = min(int(np.searchsorted(starts, want1, side="left")) + 1, total)
+    audio = _decode_range(dif, first, stop)
+    expected = int(starts[stop] - starts[first])
+    if audio.shape[0] != expected:
+        raise CorpusError(
+            f"ffmpeg decoded {audio.shape[0]} audio samples for frames [{first}, {stop}), "
+            f"the AAUX packs announce {expected}",
+            path=dif.path,
+        )
+    lo = want0 - int(starts[first])
+    out = audio[lo : lo + want_n]
+    if out.shape[0] < want_n:
+        out = np.concatenate(
+            [out, np.zeros((want_n - out.shape[0], AUDIO_CHANNELS), np.int16)]
+        )
+    return np.ascontiguousarray(out)
+
+
+def iter_dv_audio(path: str | os.PathLike[str], block_samples: int) -> Iterator[np.ndarray]:
+    """Stream the whole file's audio as int16 (k, 2) blocks of ``block_samples`` samples.
+
+    Memory stays bounded by one block and ffmpeg's pipe buffer, for any take length. The
+    blocks concatenate to ``read_dv_audio(path)``: ``audio_samples_for_frames(n_frames)``
+    samples in all (the decoded audio, zero-padded by at most 2 samples at the end); the
+    last block may be shorter.
+    """
+    if block_samples <= 0:
+        raise ValueError(f"block_samples must be positive, got {block_samples}")
+    dif = open_dif(path)
+    counts = _check_48k(dif)
+    decoded = int(counts.sum())
+    wanted = audio_samples_for_frames(dif.n_frames)
+    cmd = _decode_cmd(dif.path, 0, dif.n_frames * DV_FRAME_BYTES)
+    block_bytes = block_samples * _BYTES_PER_SAMPLE
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, env=_ffmpeg_env())
+        assert proc.stdout is not None
+        sent = 0
+        pending = b""
+        try:
+            while sent < wanted:
+                chunk = proc.stdout.read(block_bytes - len(pending))
+                if not chunk:
+                    break
+                pending += chunk
+                if len(pending) < block_bytes:
+                    continue
+                block = np.frombuffer(pending, "<i2").reshape(-1, AUDIO_CHANNELS)
+                block = block[: wanted - sent]
+                sent += block.shape[0]
+                pending = b""
+                yield block
+            rc = proc.wait()
+            if rc != 0:
+                err.seek(0)
+                raise CorpusError(
+                    "ffmpeg could not decode the DV audio: "
+                    + err.read().decode(errors="replace").strip()[-500:],
+                    path=dif.path,
+                )
+            tail = np.frombuffer(pending, "<i2").reshape(-1, AUDIO_CHANNELS)
+            got = sent + tail.shape[0]
+            if got < min(decoded, wanted):
+                raise CorpusError(
+                    f"ffmpeg decoded {got} audio samples, the AAUX packs announce "
+                    f"{decoded}",
+                    path=dif.path,
+                )
+            pad = np.zeros((max(wanted - got, 0), AUDIO_CHANNELS), np.int16)
+            rest = np.concatenate([tail[: wanted - sent], pad])
+            while rest.shape[0]:
+                block, rest = rest[:block_samples], rest[block_samples:]
+                sent += block.shape[0]
+                yield block
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            proc.stdout.close()
+
+
+# --------------------------------------------------------------------------- cutting
+
+
+def _check_range(path: str, total: int, first_frame: int, n_frames: int) -> None:
+    if (
+        int(first_frame) != first_frame
+        or int(n_frames) != n_frames
+        or first_frame < 0
+        or n_frames <= 0
+        or first_frame + n_frames > total
+    ):
+        raise CorpusError(
+            f"frame range [{first_frame}, {first_frame + n_frames}) is outside the file's "
+            f"{total} frames (or empty)",
+            path=path,
+        )
+
+
+def cut_dv(
+    src: str | os.PathLike[str],
+    dst: str | os.PathLike[str],
+    first_frame: int,
+    n_frames: int,
+) -> None:
+    """Copy frames ``[first_frame, first_frame + n_frames)`` of ``src`` to ``dst``.
+
+    A byte-exact copy of whole 120,000-byte frames: picture, audio, timecode and dates
+    are untouched. Written atomically. ``src`` is validated as NTSC DV first.
+
+    Raises
+    ------
+    CorpusError
+        ``src`` is not NTSC DV, or the range is empty or outside the file.
+    """
+    dif = open_dif(src)
+    _check_range(dif.path, dif.n_frames, first_frame, n_frames)
+    remaining = n_frames * DV_FRAME_BYTES
+    with open(dif.path, "rb") as fin, atomic_path(dst) as tmp, open(tmp, "wb") as fout:
+        fin.seek(first_frame * DV_FRAME_BYTES)
+        while remaining:
+            chunk = fin.read(min(remaining, 64 * DV_FRAME_BYTES))
+            if not chunk:
+                raise CorpusError("file shrank while being cut", path=dif.path)
+            fout.write(chunk)
+            remaining -= len(chunk)
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def _write_wav(path: Path, audio: np.ndarray, n_samples: int) -> None:
+    """Write exactly ``n_samples`` stereo int16 samples: ``audio`` then zero padding."""
+    with wave.open(str(path), "wb") as w:
+        w.setnchannels(AUDIO_CHANNELS)
+        w.setsampwidth(2)
+        w.setframerate(AUDIO_RATE_HZ)
+        use = audio[:n_samples]
+        step = 1 << 20
+        for i in range(0, use.shape[0], step):
+            # -32768 (0x8000) is DV's "invalid sample" code, decoded as 0: store -32767.
+            part = np.maximum(use[i : i + step], -32767).astype("<i2")
+            w.writeframesraw(part.tobytes())
+        pad = n_samples - use.shape[0]
+        if pad > 0:
+            w.writeframesraw(bytes(pad * _BYTES_PER_SAMPLE))
+
+
+def _encode_cmd(
+    out: Path, wav: Path, start_timecode: str, recorded_at: datetime | None
+) -> list[str]:
+    cmd = [
+        _ffmpeg(),
+        "-hide_banner",
+        "-loglevel",
+        "error",
+        "-y",
+        "-f",
+        "rawvideo",
+        "-pix_fmt",
+        "rgb24",
+        "-s",
+        f"{WIDTH}x{HEIGHT}",
+        "-framerate",
+        "30000/1001",
+        "-i",
+        "pipe:0",
+        "-i",
+        str(wav),
+        "-map",
+        "0:v:0",
+        "-map",
+        "1:a:0",
+        "-vf",
+        "scale=out_color_matrix=bt601:out_range=tv,format=yuv411p",
+        "-c:v",
+        "dvvideo",
+        "-c:a",
+        "pcm_s16le",
+        "-timecode",
+        start_timecode,
+        "-fflags",
+        "+bitexact",
+    ]
+    if recorded_at is not None:
+        stamp = recorded_at.astimezone(UTC) if recorded_at.tzinfo else recorded_at
+        cmd += ["-metadata", f"creation_time={stamp.strftime('%Y-%m-%dT%H:%M:%S')}Z"]
+    return [*cmd, "-f", "dv", str(out)]
+
+
+def write_dv(
+    path: str | os.PathLike[str],
+    frames: Iterable[np.ndarray],
+    audio: np.ndarray,
+    start_timecode: str,
+    *,
+    n_frames: int,
+    recorded_at: datetime | None = None,
+) -> None:
+    """Encode an NTSC DV file (DV25, 720x480, yuv411p, 29.97 fps, 48 kHz 16-bit stereo).
+
+    Parameters
+    ----------
+    path
+        Output ``.dv``, written atomically.
+    frames
+        Pictures, each (480, 720, 3) uint8 RGB (BT.601 is used to convert). Exactly
+        ``n_frames`` are taken and streamed to ffmpeg one at a time (never all in memory);
+        a shorter iterable is an error, extra items are not consumed.
+    audio
+        (m, 2) int16 at 48 kHz on the video clock, sample 0 at the start of frame 0;
+        ``m`` should be ``audio_samples_for_frames(n_frames)`` (one frame's worth,
+        1602 samples, either way is tolerated). ffmpeg's muxer stores the first
+        ``muxer_audio_samples(n_frames)`` of them (at most 2 fewer; missing ones are
+        zeros). -32768 is DV's error code (a decoder turns it into 0), so it is stored
+        as -32767; every other value round-trips exactly.
+    start_timecode
+        Drop-frame label of frame 0; frame ``k`` carries label of timeline frame
+        ``start + k`` (wrapping at 24 h) in its subcode packs (verified after encoding).
+    n_frames
+        Frames to write (> 0); the output is verified to hold exactly this many.
+    recorded_at
+        Recording date/time written into the VAUX packs 0x62/0x63 (the time advances one
+        second per second of video). None leaves ffmpeg's fixed default, 1970-01-01
+        00:00:00. Either way the bytes depend only on the inputs.
+    """
+    n_frames = int(n_frames)
+    if n_frames <= 0:
+        raise ValueError(f"n_frames must be positive, got {n_frames}")
+    start = parse_timecode(start_timecode, where="start_timecode")
+    audio = np.asarray(audio)
+    if audio.ndim != 2 or audio.shape[1] != AUDIO_CHANNELS or audio.dtype != np.int16:
+        raise ValueError(f"audio must be (m, 2) int16, got {audio.shape} {audio.dtype}")
+    expected = audio_samples_for_frames(n_frames)
+    if abs(audio.shape[0] - expected) > 1602:
+        raise ValueError(
+            f"audio has {audio.shape[0]} samples; {n_frames} frames need "
+            f"{expected} (audio_samples_for_frames)"
+        )
+    n_audio = muxer_audio_samples(n_frames)
+    with tempfile.TemporaryDirectory(prefix="write_dv_") as td, atomic_path(path) as tmp:
+        wav = Path(td) / "audio.wav"
+        _write_wav(wav, audio, n_audio)
+        _run_encoder(
+            _encode_cmd(tmp, wav, format_timecode(start), recorded_at),
+            frames,
+            n_frames,
+            Path(td),
+        )
+        size = tmp.stat().st_size
+        if size != n_frames * DV_FRAME_BYTES:
+            raise RuntimeError(
+                f"ffmpeg wrote {size / DV_FRAME_BYTES:g} DV frames, expected {n_frames}"
+            )
+        expected_tc = (start + np.arange(n_frames, dtype=np.int64)) % FRAMES_PER_DAY
+        if not np.array_equal(read_frame_timecodes(tmp), expected_tc):
+            set_frame_timecodes(tmp, expected_tc)
+            if not np.array_equal(read_frame_timecodes(tmp), expected_tc):
+                raise RuntimeError("could not write the per-frame timecodes")
+
+
+def _run_encoder(
+    cmd: list[str], frames: Iterable[np.ndarray], n_frames: int, td: Path
+) -> None:
+    with open(td / "ffmpeg.log", "w+b") as err:
+        proc = subprocess.Popen(
+            cmd,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.DEVNULL,
+            stderr=err,
+            env=_ffmpeg_env(),
+        )
+        assert proc.stdin is not None
+        written = 0
+        try:
+            it = iter(frames)
+            for written in range(n_frames):
+                try:
+                    frame = next(it)
+                except StopIteration:
+                    raise ValueError(
+                        f"frames yielded {written} pictures, n_frames is {n_frames}"
+                    ) from None
+                frame = np.asarray(frame)
+                if frame.shape != (HEIGHT, WIDTH, 3) or frame.dtype != np.uint8:
+                    raise ValueError(
+                        f"frame {written} must be ({HEIGHT}, {WIDTH}, 3) uint8, got "
+                        f"{frame.shape} {frame.dtype}"
+                    )
+                proc.stdin.write(np.ascontiguousarray(frame).tobytes())
+            proc.stdin.close()
+            rc = proc.wait()
+        except BrokenPipeError:
+            rc = proc.wait()
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
+        if rc != 0:
+            err.seek(0)
+            raise RuntimeError(
+                "ffmpeg failed to encode DV: " + err.read().decode(errors="replace")[-1000:]
+            )
+
+
+def set_frame_timecodes(path: str | os.PathLike[str], timeline_frames: np.ndarray) -> None:
+    """Overwrite, in place, every subcode timecode pack (0x13) of a DV file we own.
+
+    ``timeline_frames`` (n_frames,) gives each frame's drop-frame frame number. For
+    building test material (e.g. a take with a timecode break); never call it on raw
+    input. Packs are rewritten in all ten sequences, where a pack of type 0x13 is found.
+    """
+    dif = open_dif(path)
+    frames = np.asarray(timeline_frames, dtype=np.int64)
+    if frames.shape != (dif.n_frames,):
+        raise ValueError(f"need {dif.n_frames} timecodes, got {frames.shape}")
+    offsets = dv_dif.subcode_pack_offsets_all_sequences()
+    with open(dif.path, "r+b") as fh:
+        data = np.memmap(fh, dtype=np.uint8, mode="r+").reshape(
+            dif.n_frames, DV_FRAME_BYTES
+        )
+        types = data[:, offsets]
+        packs = np.frombuffer(
+            b"".join(encode_timecode_pack(int(f)) for f in frames), dtype=np.uint8
+        ).reshape(-1, 5)
+        rows, cols = np.nonzero(types == dv_dif.PACK_TIMECODE)
+        pos = offsets[cols][:, None] + np.arange(5)
+        data[rows[:, None], pos] = packs[rows]
+        data.flush()
+        del data
+
+
+def extract_dv_from_avi(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:
+    """Extract the raw DIF stream of a DV-in-AVI file into ``dst`` (atomic, byte-exact).
+
+    The AVI's video chunks are whole DV frames; ffmpeg's ``-c copy -f rawvideo`` writes
+    them unchanged (unlike ``-f dv``, which rewrites timecodes). The result is checked
+    with :func:`probe_dv`.
+    """
+    src = os.fspath(src)
+    with atomic_path(dst) as tmp:
+        proc = subprocess.run(
+            [_ffmpeg(), "-hide_banner", "-nostdin", "-loglevel", "error", "-y",
+             "-i", src, "-map", "0:v:0", "-c", "copy", "-f", "rawvideo", str(tmp)],
+            capture_output=True, env=_ffmpeg_env(), check=False,
+        )  # fmt: skip
+        if proc.returncode != 0:
+            raise CorpusError(
+                "ffmpeg could not read the AVI: "
+                + proc.stderr.decode(errors="replace").strip()[-500:],
+                path=src,
+            )
+        probe_dv(tmp)
+
+
+def render_test_pattern(frame_index: int) -> np.ndarray:
+    """A (480, 720, 3) uint8 RGB test picture that changes with ``frame_index``.
+
+    Colour bars with a moving bar; for tests of this module only (the sample generator
+    draws real faces).
+    """
+    img = np.empty((HEIGHT, WIDTH, 3), np.uint8)
+    bars = np.array(
+        [[191, 191, 191], [191, 191, 0], [0, 191, 191], [0, 191, 0],
+         [191, 0, 191], [191, 0, 0], [0, 0, 191]], dtype=np.uint8,
+    )  # fmt: skip
+    img[:] = bars[np.arange(WIDTH) * 7 // WIDTH][None, :, :]
+    x = (int(frame_index) * 8) % WIDTH
+    img[:, x : x + 16] = 255
+    y = (int(frame_index) * 3) % HEIGHT
+    img[y : y + 8, :] = 16
+    return img
