@@ -1,0 +1,26 @@
+# Build the audio-visual speech corpus: `snakemake -c2` (profile workflow/profiles/default).
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+report: "workflow/report/workflow.rst"
+
+
+include: "workflow/rules/common.smk"
+include: "workflow/rules/sample.smk"
+include: "workflow/rules/probe.smk"
+include: "workflow/rules/sync.smk"
+include: "workflow/rules/segment.smk"
+include: "workflow/rules/normalize.smk"
+include: "workflow/rules/facemap.smk"
+include: "workflow/rules/release.smk"
+
+
+rule all:
+    input:
+        release_receipt(),
+    default_target: True

@@ -1,0 +1,10 @@
+# snakemake --profile workflow/profiles/slurm (needs snakemake-executor-plugin-slurm)
+executor: slurm
+jobs: 100
+scheduler: greedy
+rerun-incomplete: true
+latency-wait: 60
+default-resources:
+  slurm_partition: "default"
+  mem_mb: 2000
+  runtime: 60

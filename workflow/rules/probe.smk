@@ -1,0 +1,28 @@
+# One job per take: read the DV, C3D and DAT headers and refuse bad files early.
+
+
+wildcard_constraints:
+    speaker="[A-Za-z0-9]+",
+    pattern="full|half|forehead",
+    take="[A-Za-z0-9][A-Za-z0-9_.-]*",
+
+
+rule probe:
+    input:
+        dv=lambda w: raw_file(w.speaker, w.pattern, w.take, "dv"),
+        c3d=lambda w: raw_file(w.speaker, w.pattern, w.take, "c3d"),
+        dat=lambda w: raw_file(w.speaker, w.pattern, w.take, "dat"),
+    output:
+        "results/{speaker}/{pattern}/probe/{take}.json",
+    log:
+        "logs/{speaker}/{pattern}/probe/{take}.log",
+    params:
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=10,
+    shell:
+        "corpus-tools probe --take {wildcards.take} --pattern {wildcards.pattern}"
+        " --layout {params.layout} --dv {input.dv} --c3d {input.c3d} --dat {input.dat}"
+        " --out {output} > {log} 2>&1"

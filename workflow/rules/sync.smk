@@ -1,0 +1,35 @@
+# One job per take: offset and clock drift of the DAT tape against the DV clock.
+
+
+rule sync:
+    input:
+        probe="results/{speaker}/{pattern}/probe/{take}.json",
+        dv=lambda w: raw_file(w.speaker, w.pattern, w.take, "dv"),
+        dat=lambda w: raw_file(w.speaker, w.pattern, w.take, "dat"),
+    output:
+        json="results/{speaker}/{pattern}/sync/{take}.json",
+        figure=report(
+            "results/{speaker}/{pattern}/sync/{take}.png",
+            caption="../report/sync.rst",
+            category="Sync",
+            subcategory="{speaker} {pattern}",
+            labels={"take": "{take}"},
+        ),
+    log:
+        "logs/{speaker}/{pattern}/sync/{take}.log",
+    params:
+        window=config["sync"]["window_s"],
+        hop=config["sync"]["hop_s"],
+        max_residual=config["sync"]["max_residual_ms"],
+        min_windows=config["sync"]["min_windows"],
+        delay=lambda w: SPEAKERS[w.speaker].get("acoustic_delay_s", 0.0),
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=30,
+    shell:
+        "corpus-tools sync {input.dv} {input.dat} --take {wildcards.take}"
+        " --window-s {params.window} --hop-s {params.hop}"
+        " --max-residual-ms {params.max_residual} --min-windows {params.min_windows}"
+        " --acoustic-delay-s {params.delay}"
+        " --out {output.json} --figure {output.figure} > {log} 2>&1"

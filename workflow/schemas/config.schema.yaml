@@ -1,0 +1,60 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: the workflow configuration (config/config.yaml)
+type: object
+additionalProperties: false
+required: [corpus, speakers, inventory]
+properties:
+  corpus:
+    type: object
+    additionalProperties: false
+    required: [name, version]
+    properties:
+      name:
+        type: string
+        pattern: "^[A-Za-z0-9][A-Za-z0-9._-]*$"
+      version:
+        type: string
+        description: semantic version of the corpus content
+        pattern: "^(0|[1-9][0-9]*)\\.(0|[1-9][0-9]*)\\.(0|[1-9][0-9]*)(-[0-9A-Za-z.-]+)?$"
+      root:
+        type: string
+        default: corpus
+      date:
+        type: [string, "null"]
+        default: null
+  speakers:
+    type: array
+    minItems: 1
+    uniqueItems: true
+    items:
+      type: string
+      pattern: "^[A-Za-z0-9]+$"
+  inventory:
+    type: string
+  texts:
+    type: [string, "null"]
+    default: null
+  sync:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      window_s: {type: number, exclusiveMinimum: 0, default: 2.0}
+      hop_s: {type: number, exclusiveMinimum: 0, default: 1.0}
+      max_residual_ms: {type: number, exclusiveMinimum: 0, default: 0.5}
+      min_windows: {type: integer, minimum: 2, default: 4}
+  normalize:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      method: {enum: [rigid, affine], default: rigid}
+      max_gap_s: {type: number, minimum: 0, default: 0.1}
+      min_singular_mm: {type: number, minimum: 0, default: 5.0}
+  facemap:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      max_error_mm: {type: number, exclusiveMinimum: 0, default: 0.1}
+      max_components: {type: integer, minimum: 1, default: 16}

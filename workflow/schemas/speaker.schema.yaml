@@ -1,0 +1,38 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+description: one speaker (config/speakers/<id>.yaml)
+type: object
+additionalProperties: false
+required: [id, raw, patterns, layout]
+properties:
+  id:
+    type: string
+    pattern: "^[A-Za-z0-9]+$"
+  raw:
+    type: string
+    description: the raw session directory (<raw>/<pattern>/{dv,mocap,dat,takes.tsv,cuts.tsv})
+  sample:
+    type: object
+    additionalProperties: false
+    description: generate a synthetic raw session here instead of reading a captured one
+    properties:
+      seed: {type: integer, minimum: 0, default: 2004}
+      items: {enum: [sample, all], default: sample}
+  patterns:
+    type: array
+    minItems: 1
+    uniqueItems: true
+    items: {enum: [full, half, forehead]}
+  layout:
+    type: string
+  coverage:
+    enum: [warn, error]
+    default: error
+  acoustic_delay_s:
+    type: number
+    default: 0.0
+  face:
+    type: object
+    additionalProperties: false
+    properties:
+      mesh: {type: string}
+      placement: {type: string}
