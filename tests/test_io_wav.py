@@ -1,0 +1,88 @@
+"""Tests of corpus_tools.io.wav: probing refuses the wrong files, ranges read exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from corpus_tools.errors import CorpusError
+from corpus_tools.io.wav import WavInfo, iter_blocks, probe_wav, read_range
+
+
+def _write(path, n=4800, rate=48000, channels=2, subtype="PCM_16", fmt="WAV"):
+    data = (np.arange(n * channels).reshape(n, channels) % 2000 - 1000).astype(np.int16)
+    sf.write(path, data, rate, subtype=subtype, format=fmt)
+    return data
+
+
+def test_probe_accepts_a_dat_capture(tmp_path):
+    path = tmp_path / "tape.wav"
+    _write(path, n=96000)
+    assert probe_wav(path) == WavInfo(
+        rate_hz=48000, channels=2, subtype="PCM_16", n_samples=96000, duration_s=2.0
+    )
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "expect"),
+    [
+        ({"rate": 44100}, "44100 Hz, expected 48000"),
+        ({"subtype": "PCM_24"}, "PCM_24), expected PCM_16"),
+        ({"channels": 1}, "1 channel(s), expected 2"),
+    ],
+)
+def test_probe_refuses_wrong_format(tmp_path, kwargs, expect):
+    path = tmp_path / "bad.wav"
+    _write(path, **kwargs)
+    with pytest.raises(CorpusError, match=r"bad\.wav") as err:
+        probe_wav(path)
+    assert expect in str(err.value)
+
+
+def test_probe_expectations_are_parameters(tmp_path):
+    path = tmp_path / "mono.wav"
+    _write(path, channels=1, rate=44100)
+    info = probe_wav(path, rate_hz=44100, channels=1)
+    assert (info.rate_hz, info.channels) == (44100, 1)
+    assert probe_wav(path, rate_hz=None, channels=None).n_samples == 4800
+
+
+def test_probe_refuses_a_file_that_is_not_a_wav(tmp_path):
+    flac = tmp_path / "tape.wav"
+    _write(flac, fmt="FLAC")  # a FLAC stream with a .wav name
+    with pytest.raises(CorpusError, match=r"tape\.wav: not a WAV file"):
+        probe_wav(flac)
+    text = tmp_path / "notes.wav"
+    text.write_text("this is not audio\n")
+    with pytest.raises(CorpusError, match=r"notes\.wav: not a readable WAV"):
+        probe_wav(text)
+    with pytest.raises(CorpusError, match=r"missing\.wav"):
+        probe_wav(tmp_path / "missing.wav")
+
+
+def test_blocks_and_ranges_read_the_exact_samples(tmp_path):
+    path = tmp_path / "tape.wav"
+    data = _write(path, n=10007)
+    blocks = list(iter_blocks(path, 1000, start=3, stop=9999, dtype="int16"))
+    assert [b.shape[0] for b in blocks[:-1]] == [1000] * 9
+    assert blocks[-1].shape == (996, 2)
+    np.testing.assert_array_equal(np.concatenate(blocks), data[3:9999])
+    np.testing.assert_array_equal(read_range(path, 500, 700, dtype="int16"), data[500:700])
+    f = read_range(path, 0, 10)
+    np.testing.assert_allclose(f, data[:10] / 32768.0)
+    with pytest.raises(CorpusError, match=r"\[10000, 10010\) is outside the file's 10007"):
+        read_range(path, 10000, 10010)
+    with pytest.raises(CorpusError, match="outside"):
+        list(iter_blocks(path, 100, start=-1))
+
+
+def test_truncated_file_is_refused(tmp_path):
+    path = tmp_path / "cut.wav"
+    _write(path, n=48000)
+    raw = path.read_bytes()
+    path.write_bytes(raw[: 44 + 4 * 24000])  # header still announces 48000 frames
+    with pytest.raises(
+        CorpusError, match=r"cut\.wav: truncated: the header announces 48000"
+    ):
+        probe_wav(path)
