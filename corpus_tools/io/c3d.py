@@ -48,7 +48,6 @@ from __future__ import annotations
 
 import os
 import re
-import struct
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,6 +58,7 @@ import numpy as np
 
 from corpus_tools.atomic import atomic_path
 from corpus_tools.errors import CorpusError
+from corpus_tools.io.c3d_raw import read_raw_header
 from corpus_tools.timecode import FRAME_RATE, format_timecode, parse_timecode
 
 __all__ = [
@@ -180,60 +180,28 @@ def _fail(path: str | os.PathLike[str], message: str) -> CorpusError:
     return CorpusError(message, path=path)
 
 
-def _raw_header(path: Path) -> dict[str, int]:
-    """Frame range and data layout from the file's own 512-byte header.
-
-    ezc3d reports the frames it managed to read, not those the header promises, so a
-    truncated file is detected from these words.
-    """
-    try:
-        with path.open("rb") as f:
-            head = f.read(512)
-            if len(head) >= 2 and head[1] == 0x50 and head[0] >= 1:
-                f.seek((head[0] - 1) * 512)
-                param_head = f.read(4)
-            else:
-                param_head = b""
-    except OSError as exc:
-        raise _fail(path, f"cannot read the file ({exc.strerror or exc})") from exc
-    if len(head) == 0:
-        raise _fail(path, "not a C3D file: the file is empty")
-    if len(head) < 512 or head[1] != 0x50:
-        raise _fail(
-            path,
-            "not a C3D file: no C3D header (byte 2 must be 0x50)"
-            + ("; the file is shorter than one 512-byte header" if len(head) < 512 else ""),
-        )
-    if len(param_head) < 4:
-        raise _fail(path, "truncated C3D file: the parameter section is missing")
-    big_endian = param_head[3] == 86  # processor type 3 (MIPS / SGI)
-    words = struct.unpack((">" if big_endian else "<") + "HHHHH", head[2:12])
-    return {"n_points": words[0], "first": words[2], "last": words[3]}
-
-
 def _open_c3d(path: str | os.PathLike[str]) -> tuple[ezc3d.c3d, Path]:
     """Open ``path`` with ezc3d, turning every failure into a :class:`CorpusError`."""
     p = Path(path)
     if not p.is_file():
         raise _fail(p, "no such C3D file" if not p.exists() else "not a file")
-    raw = _raw_header(p)
+    raw = read_raw_header(p)
     try:
         c3d = ezc3d.c3d(str(p))
     except Exception as exc:  # ezc3d raises RuntimeError / OSError on foreign files
         raise _fail(p, f"not a readable C3D file (ezc3d: {exc})") from exc
     n_read = int(c3d["data"]["points"].shape[2])
-    expected = raw["last"] - raw["first"] + 1 if raw["last"] >= raw["first"] else 0
+    expected = raw.promised_frames
     trial = c3d["parameters"].get("TRIAL", {})
     if "ACTUAL_START_FIELD" in trial and "ACTUAL_END_FIELD" in trial:
         start = _long_field(trial["ACTUAL_START_FIELD"]["value"])
         end = _long_field(trial["ACTUAL_END_FIELD"]["value"])
         if start is not None and end is not None and end >= start:
             expected = max(expected, end - start + 1)
-    if raw["n_points"] > 0 and n_read < expected:
+    if raw.n_points > 0 and n_read < expected:
         raise _fail(
             p,
-            f"truncated C3D file: the header promises {expected} frames "
-            f"but the file holds only {n_read}",
+            f"truncated C3D file: it promises {expected} frames but holds only {n_read}",
         )
     return c3d, p
 
@@ -407,6 +375,16 @@ def _trial_from_c3d(
     )
 
 
+def _require_points(c3d: ezc3d.c3d, path: Path) -> None:
+    n_points = int(c3d["data"]["points"].shape[1])
+    n_frames = int(c3d["data"]["points"].shape[2])
+    if n_points == 0 or n_frames == 0:
+        raise _fail(
+            path,
+            f"no 3D points ({n_points} markers, {n_frames} frames): not a marker capture",
+        )
+
+
 def read_c3d(
     path: str | os.PathLike[str], *, marker_names: Sequence[str] | None = None
 ) -> MocapTrial:
@@ -429,10 +407,11 @@ def read_c3d(
     Raises
     ------
     CorpusError
-        The file is missing, not a C3D, truncated, has colliding labels, a malformed
-        TIMECODE group, or lacks a requested marker.
+        The file is missing, not a C3D, truncated, holds no 3D points, has colliding
+        labels, a malformed TIMECODE group, or lacks a requested marker.
     """
     c3d, p = _open_c3d(path)
+    _require_points(c3d, p)
     return _trial_from_c3d(c3d, p, marker_names)
 
 
