@@ -125,8 +125,8 @@ def open_dif(path: str | os.PathLike[str]) -> DifFile:
         _raise_not_dv(path, head)
     if ids[3] & 0x80:
         raise CorpusError(
-            "PAL DV (625/50, 144,000-byte frames), expected NTSC (525/60, 120,000-byte "
-            "frames)",
+            "PAL DV, expected NTSC (the header's DSF flag says 625/50 with 144,000-byte "
+            "frames; this pipeline needs 525/60 with 120,000-byte frames)",
             path=path,
         )
     if ids[1] & 0x08:
@@ -167,7 +167,7 @@ def open_dif(path: str | os.PathLike[str]) -> DifFile:
     if pal.any():
         k = int(np.flatnonzero(pal)[0])
         raise CorpusError(
-            f"frame {k} is PAL DV (625/50 flag set), expected NTSC (525/60)", path=path
+            f"frame {k} is PAL DV, expected NTSC (625/50 flag set in its header)", path=path
         )
     if ((starts[:, 1] & 0x08) != 0).any():
         raise CorpusError(
