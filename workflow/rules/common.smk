@@ -1,4 +1,4 @@
-# Helpers shared by the rule files: config validation, the session's takes and items,
+# Helpers shared by all stages: config validation, the session's takes and items,
 # and the paths every stage agrees on. Only config tables are read here (parse time
 # stays cheap: a cluster executor re-parses this file for every job).
 import csv
@@ -6,7 +6,6 @@ from pathlib import Path
 
 import yaml
 from snakemake.utils import validate
-
 
 validate(config, "../schemas/config.schema.yaml")
 
@@ -63,8 +62,8 @@ SPEAKERS = {sid: _load_speaker(sid) for sid in config["speakers"]}
 SESSION = {}
 for _sid, _spk in SPEAKERS.items():
     SESSION[_sid] = {}
-    for _pattern in _spk["patterns"]:
-        _dir = _tables_dir(_spk, _pattern)
+    for _pat in _spk["patterns"]:
+        _dir = _tables_dir(_spk, _pat)
         _takes = {
             row["take"]: {**row, "items": []}
             for row in _read_rows(_dir / "takes.tsv", "../schemas/takes.schema.yaml")
@@ -73,7 +72,7 @@ for _sid, _spk in SPEAKERS.items():
             if _row["take"] in _takes:
                 _takes[_row["take"]]["items"].append(_row["item_id"])
             # a cut naming an unknown take is reported, with its line, by the plan job
-        SESSION[_sid][_pattern] = _takes
+        SESSION[_sid][_pat] = _takes
 
 TAKES = [
     (sid, pattern, take)
@@ -141,3 +140,35 @@ def payload_files():
 
 def release_receipt():
     return f"results/release/{RELEASE_NAME}.json"
+
+
+def sample_outputs(sid):
+    spk = SPEAKERS[sid]
+    files = [f"{spk['raw']}/truth/sync.tsv"]
+    for pattern, takes in SESSION[sid].items():
+        base = f"{spk['raw']}/{pattern}"
+        files += [f"{base}/takes.tsv", f"{base}/cuts.tsv"]
+        for take, row in takes.items():
+            files += [f"{base}/{row['dv']}", f"{base}/{row['c3d']}"]
+            files.append(f"{base}/{row['dat']}")
+    return sorted(set(files))
+
+
+def face_model(speaker):
+    face = SPEAKERS[speaker].get("face", {})
+    return {
+        "mesh": face.get("mesh", "config/face/template.obj"),
+        "placement": face.get("placement", "config/face/template_placement.tsv"),
+    }
+
+
+def report_figures():
+    figures = []
+    for sid, pattern, take in TAKES:
+        figures.append(f"results/{sid}/{pattern}/sync/{take}.png")
+    for sid, patterns in SESSION.items():
+        for pattern in patterns:
+            figures.append(f"results/{sid}/{pattern}/coverage.tsv")
+            if has_face(pattern):
+                figures.append(f"results/{sid}/{pattern}/facemap_assignment.png")
+    return figures

@@ -2,14 +2,6 @@
 # assignment figure per speaker and face pattern for the report.
 
 
-def face_model(speaker):
-    face = SPEAKERS[speaker].get("face", {})
-    return {
-        "mesh": face.get("mesh", "config/face/template.obj"),
-        "placement": face.get("placement", "config/face/template_placement.tsv"),
-    }
-
-
 rule facemap_figure:
     input:
         mesh=lambda w: face_model(w.speaker)["mesh"],
@@ -23,46 +15,46 @@ rule facemap_figure:
         ),
     log:
         "logs/{speaker}/{pattern}/facemap_figure.log",
-    params:
-        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
+    params:
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     shell:
         "corpus-tools facemap --mesh {input.mesh} --placement {input.placement}"
         " --layout {params.layout} --pattern {wildcards.pattern}"
         " --figure {output} > {log} 2>&1"
 
 
-for _sid, _pattern, _take in TAKES:
-    if not has_face(_pattern):
+for _sid, _pat, _take in TAKES:
+    if not has_face(_pat):
         continue
 
     rule:
         name:
-            f"facemap_{_sid}_{_pattern}_{_take}"
+            f"facemap_{_sid}_{_pat}_{_take}"
         input:
-            reference=f"results/{_sid}/{_pattern}/reference.json",
-            markers=item_files(_sid, _pattern, _take, "markers", "parquet"),
+            reference=f"results/{_sid}/{_pat}/reference.json",
+            markers=item_files(_sid, _pat, _take, "markers", "parquet"),
             mesh=face_model(_sid)["mesh"],
             placement=face_model(_sid)["placement"],
         output:
-            motion=item_files(_sid, _pattern, _take, "face", "parquet"),
-            glb=item_files(_sid, _pattern, _take, "face", "glb"),
-            records=f"results/{_sid}/{_pattern}/records/{_take}.facemap.json",
+            motion=item_files(_sid, _pat, _take, "face", "parquet"),
+            glb=item_files(_sid, _pat, _take, "face", "glb"),
+            records=f"results/{_sid}/{_pat}/records/{_take}.facemap.json",
         log:
-            f"logs/{_sid}/{_pattern}/facemap/{_take}.log",
-        params:
-            layout=SPEAKERS[_sid]["layout"],
-            pattern=_pattern,
-            out=f"{DATA}/{_sid}/{_pattern}/face",
-            max_error=config["facemap"]["max_error_mm"],
-            max_components=config["facemap"]["max_components"],
+            f"logs/{_sid}/{_pat}/facemap/{_take}.log",
         threads: 1
         resources:
             mem_mb=3000,
             runtime=60,
+        params:
+            layout=SPEAKERS[_sid]["layout"],
+            pattern=_pat,
+            out=lambda w, output: Path(output.motion[0]).parent,
+            max_error=config["facemap"]["max_error_mm"],
+            max_components=config["facemap"]["max_components"],
         shell:
             "corpus-tools facemap --mesh {input.mesh} --placement {input.placement}"
             " --layout {params.layout} --pattern {params.pattern}"

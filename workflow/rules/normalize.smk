@@ -11,53 +11,53 @@ rule reference:
         "results/{speaker}/{pattern}/reference.json",
     log:
         "logs/{speaker}/{pattern}/reference.log",
-    params:
-        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     threads: 1
     resources:
         mem_mb=3000,
         runtime=10,
+    params:
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     shell:
         "corpus-tools reference --layout {params.layout} --pattern {wildcards.pattern}"
         " --speaker {wildcards.speaker} --out {output} {input.c3d} > {log} 2>&1"
 
 
-for _sid, _pattern, _take in TAKES:
+for _sid, _pat, _take in TAKES:
     _face_outputs = (
-        {"markers": item_files(_sid, _pattern, _take, "markers", "parquet")}
-        if has_face(_pattern)
+        {"markers": item_files(_sid, _pat, _take, "markers", "parquet")}
+        if has_face(_pat)
         else {}
     )
 
     rule:
         name:
-            f"normalize_{_sid}_{_pattern}_{_take}"
+            f"normalize_{_sid}_{_pat}_{_take}"
         input:
-            reference=f"results/{_sid}/{_pattern}/reference.json",
-            clips=item_files(_sid, _pattern, _take, "mocap", "c3d"),
+            reference=f"results/{_sid}/{_pat}/reference.json",
+            clips=item_files(_sid, _pat, _take, "mocap", "c3d"),
         output:
-            headpose=item_files(_sid, _pattern, _take, "headpose", "parquet"),
-            records=f"results/{_sid}/{_pattern}/records/{_take}.normalize.json",
             **_face_outputs,
+            headpose=item_files(_sid, _pat, _take, "headpose", "parquet"),
+            records=f"results/{_sid}/{_pat}/records/{_take}.normalize.json",
         log:
-            f"logs/{_sid}/{_pattern}/normalize/{_take}.log",
-        params:
-            layout=SPEAKERS[_sid]["layout"],
-            pattern=_pattern,
-            speaker=_sid,
-            dirs=(
-                f"--markers-dir {DATA}/{_sid}/{_pattern}/markers "
-                if has_face(_pattern)
-                else ""
-            )
-            + f"--headpose-dir {DATA}/{_sid}/{_pattern}/headpose",
-            method=config["normalize"]["method"],
-            max_gap=config["normalize"]["max_gap_s"],
-            min_singular=config["normalize"]["min_singular_mm"],
+            f"logs/{_sid}/{_pat}/normalize/{_take}.log",
         threads: 1
         resources:
             mem_mb=3000,
             runtime=60,
+        params:
+            layout=SPEAKERS[_sid]["layout"],
+            pattern=_pat,
+            speaker=_sid,
+            dirs=lambda w, output: (
+                f"--markers-dir {Path(output.markers[0]).parent} "
+                if "markers" in output.keys()
+                else ""
+            )
+            + f"--headpose-dir {Path(output.headpose[0]).parent}",
+            method=config["normalize"]["method"],
+            max_gap=config["normalize"]["max_gap_s"],
+            min_singular=config["normalize"]["min_singular_mm"],
         shell:
             "corpus-tools normalize --layout {params.layout} --pattern {params.pattern}"
             " --speaker {params.speaker} --reference {input.reference} {params.dirs}"

@@ -16,12 +16,12 @@ rule probe:
         "results/{speaker}/{pattern}/probe/{take}.json",
     log:
         "logs/{speaker}/{pattern}/probe/{take}.log",
-    params:
-        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     threads: 1
     resources:
         mem_mb=3000,
         runtime=10,
+    params:
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     shell:
         "corpus-tools probe --take {wildcards.take} --pattern {wildcards.pattern}"
         " --layout {params.layout} --dv {input.dv} --c3d {input.c3d} --dat {input.dat}"

@@ -4,18 +4,6 @@
 # the rule's declared output is a receipt under results/, never the release itself.
 
 
-def report_figures():
-    figures = []
-    for sid, pattern, take in TAKES:
-        figures.append(f"results/{sid}/{pattern}/sync/{take}.png")
-    for sid, patterns in SESSION.items():
-        for pattern in patterns:
-            figures.append(f"results/{sid}/{pattern}/coverage.tsv")
-            if has_face(pattern):
-                figures.append(f"results/{sid}/{pattern}/facemap_assignment.png")
-    return figures
-
-
 rule release:
     input:
         payload=payload_files(),
@@ -25,20 +13,23 @@ rule release:
         release_receipt(),
     log:
         f"logs/release/{RELEASE_NAME}.log",
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=60,
     params:
+        staging=lambda w, input: Path(input.payload[0]).parents[3],
         name=config["corpus"]["name"],
         version=config["corpus"]["version"],
         root=config["corpus"].get("root", "corpus"),
         texts=f"--texts {config['texts']}" if config.get("texts") else "",
         date=(
-            f"--date {config['corpus']['date']}" if config["corpus"].get("date") else ""
+            f"--date {config['corpus']['date']}"
+            if config["corpus"].get("date")
+            else ""
         ),
-    threads: 1
-    resources:
-        mem_mb=2000,
-        runtime=60,
     shell:
-        "corpus-tools release --staging {DATA} --records {input.records}"
+        "corpus-tools release --staging {params.staging} --records {input.records}"
         " --corpus-root {params.root} --name {params.name} --version {params.version}"
         " --manifests-dir manifests {params.texts} {params.date}"
         " --receipt {output} > {log} 2>&1"

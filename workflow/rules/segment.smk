@@ -25,13 +25,13 @@ rule plan:
         ),
     log:
         "logs/{speaker}/{pattern}/plan.log",
-    params:
-        raw=lambda w: raw_dir(w.speaker, w.pattern),
-        coverage=lambda w: SPEAKERS[w.speaker].get("coverage", "error"),
     threads: 1
     resources:
         mem_mb=1000,
         runtime=10,
+    params:
+        raw=lambda w, input: Path(input.takes).parent,
+        coverage=lambda w: SPEAKERS[w.speaker].get("coverage", "error"),
     shell:
         "corpus-tools plan --raw-dir {params.raw} --speaker {wildcards.speaker}"
         " --pattern {wildcards.pattern} --inventory {input.inventory}"
@@ -39,31 +39,32 @@ rule plan:
         " --out {output.plan} --coverage-out {output.coverage} > {log} 2>&1"
 
 
-for _sid, _pattern, _take in TAKES:
+for _sid, _pat, _take in TAKES:
 
     rule:
         name:
-            f"segment_{_sid}_{_pattern}_{_take}"
+            f"segment_{_sid}_{_pat}_{_take}"
         input:
-            plan=f"results/{_sid}/{_pattern}/plan.json",
-            dv=raw_file(_sid, _pattern, _take, "dv"),
-            c3d=raw_file(_sid, _pattern, _take, "c3d"),
-            dat=raw_file(_sid, _pattern, _take, "dat"),
+            plan=f"results/{_sid}/{_pat}/plan.json",
+            takes=f"{raw_dir(_sid, _pat)}/takes.tsv",
+            dv=raw_file(_sid, _pat, _take, "dv"),
+            c3d=raw_file(_sid, _pat, _take, "c3d"),
+            dat=raw_file(_sid, _pat, _take, "dat"),
         output:
-            video=item_files(_sid, _pattern, _take, "video", "dv"),
-            audio=item_files(_sid, _pattern, _take, "audio", "wav"),
-            mocap=item_files(_sid, _pattern, _take, "mocap", "c3d"),
-            records=f"results/{_sid}/{_pattern}/records/{_take}.segment.json",
+            video=item_files(_sid, _pat, _take, "video", "dv"),
+            audio=item_files(_sid, _pat, _take, "audio", "wav"),
+            mocap=item_files(_sid, _pat, _take, "mocap", "c3d"),
+            records=f"results/{_sid}/{_pat}/records/{_take}.segment.json",
         log:
-            f"logs/{_sid}/{_pattern}/segment/{_take}.log",
-        params:
-            take=_take,
-            raw=raw_dir(_sid, _pattern),
-            out=f"{DATA}/{_sid}/{_pattern}",
+            f"logs/{_sid}/{_pat}/segment/{_take}.log",
         threads: 1
         resources:
             mem_mb=2000,
             runtime=60,
+        params:
+            take=_take,
+            raw=lambda w, input: Path(input.takes).parent,
+            out=lambda w, output: Path(output.video[0]).parent.parent,
         shell:
             "corpus-tools segment --plan {input.plan} --take {params.take}"
             " --raw-dir {params.raw} --out-dir {params.out}"

@@ -17,16 +17,16 @@ rule sync:
         ),
     log:
         "logs/{speaker}/{pattern}/sync/{take}.log",
+    threads: 1
+    resources:
+        mem_mb=1500,
+        runtime=30,
     params:
         window=config["sync"]["window_s"],
         hop=config["sync"]["hop_s"],
         max_residual=config["sync"]["max_residual_ms"],
         min_windows=config["sync"]["min_windows"],
         delay=lambda w: SPEAKERS[w.speaker].get("acoustic_delay_s", 0.0),
-    threads: 1
-    resources:
-        mem_mb=1500,
-        runtime=30,
     shell:
         "corpus-tools sync {input.dv} {input.dat} --take {wildcards.take}"
         " --window-s {params.window} --hop-s {params.hop}"
