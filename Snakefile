@@ -21,6 +21,6 @@ include: "workflow/rules/release.smk"
 
 
 rule all:
+    default_target: True
     input:
         release_receipt(),
-    default_target: True
