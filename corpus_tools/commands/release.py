@@ -1,0 +1,84 @@
+"""``corpus-tools release``: assemble the corpus as a versioned BagIt bag.
+
+Exit status: 0 when the release was created, was already there unchanged, or (with
+``--check-only``) matches the committed record; 1 when ``--check-only`` finds a difference
+(the summary is printed); 2 on bad input or a refused build (cli.py prints the error).
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from corpus_tools.errors import CorpusError
+from corpus_tools.index import load_records, load_texts
+from corpus_tools.release import assemble_release
+
+
+def _label_value(text: str) -> tuple[str, str]:
+    if "=" not in text:
+        raise argparse.ArgumentTypeError(f"expected LABEL=VALUE, got {text!r}")
+    label, value = text.split("=", 1)
+    return label.strip(), value.strip()
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``release`` sub-command."""
+    p = subparsers.add_parser(
+        "release",
+        help="assemble the release bag, utterances.parquet and the version record",
+        description=(
+            "Build <corpus-root>/<name>-<version>/ (a BagIt bag) from a staging tree laid "
+            "out as the payload, and write manifests/<name>-<version>/. Refuses a build "
+            "whose content differs from an existing record or release of that version."
+        ),
+    )
+    p.add_argument("--staging", required=True, help="staging tree (payload layout)")
+    p.add_argument(
+        "--records", required=True, nargs="+", metavar="F.json",
+        help="per-take JSON record files (lists of per-utterance objects)",
+    )  # fmt: skip
+    p.add_argument("--corpus-root", help="directory that holds releases")
+    p.add_argument("--name", required=True, help="corpus name (config)")
+    p.add_argument("--version", required=True, help="corpus semantic version (config)")
+    p.add_argument("--manifests-dir", required=True, help="committed manifests/ directory")
+    p.add_argument("--texts", help="optional prompt texts TSV: item_id<TAB>text")
+    p.add_argument("--date", help="Bagging-Date YYYY-MM-DD (default: none, deterministic)")
+    p.add_argument(
+        "--bag-info", action="append", type=_label_value, default=[], metavar="LABEL=VALUE",
+        help="extra bag-info.txt label (repeatable), e.g. Source-Organization=ATR",
+    )  # fmt: skip
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--check-only", action="store_true",
+        help="compare with the committed record; write nothing; exit 1 if it differs",
+    )  # fmt: skip
+    mode.add_argument(
+        "--record-only", action="store_true",
+        help="write the version record without building the release directory",
+    )  # fmt: skip
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the release; print its summary."""
+    mode = "check" if args.check_only else "record" if args.record_only else "release"
+    if mode == "release" and not args.corpus_root:
+        raise CorpusError("--corpus-root is required unless --check-only or --record-only")
+    extra: dict[str, list[str]] = {}
+    for label, value in args.bag_info:
+        extra.setdefault(label, []).append(value)
+    result = assemble_release(
+        args.staging,
+        load_records(args.records),
+        corpus_root=args.corpus_root,
+        name=args.name,
+        version=args.version,
+        manifests_dir=args.manifests_dir,
+        texts=load_texts(args.texts) if args.texts else None,
+        bag_info_extra=extra,
+        date=args.date,
+        mode=mode,
+    )
+    print(result.summary())
+    return 1 if result.status == "differs" else 0
