@@ -341,12 +341,21 @@ def build_utterance_index(
     for name in REQUIRED:
         if any(v is None for v in columns[name]):
             raise CorpusError(f"every record needs {name}")
-    arrays = [pa.array(columns[f.name], type=f.type) for f in schema]
+    arrays = []
+    for f in schema:
+        try:
+            arrays.append(pa.array(columns[f.name], type=f.type))
+        except (pa.ArrowInvalid, OverflowError) as exc:
+            raise CorpusError(f"column {f.name} does not fit {f.type}: {exc}") from exc
     return pa.Table.from_arrays(arrays, schema=schema)
 
 
-def _write_parquet(table: pa.Table, path: str | os.PathLike[str]) -> None:
-    """Write the index to ``path`` deterministically (zstd, plain strings, fixed groups)."""
+def write_index_parquet(table: pa.Table, path: str | os.PathLike[str]) -> None:
+    """Write the index to ``path`` deterministically (zstd, plain strings, fixed groups).
+
+    Not atomic by itself: use it inside a directory that is renamed into place as a whole
+    (the release), else :func:`write_utterance_index`.
+    """
     pq.write_table(
         table,
         path,
@@ -360,4 +369,4 @@ def _write_parquet(table: pa.Table, path: str | os.PathLike[str]) -> None:
 def write_utterance_index(table: pa.Table, path: str | os.PathLike[str]) -> None:
     """Write the index atomically (temp name + rename)."""
     with atomic_path(path) as tmp:
-        _write_parquet(table, tmp)
+        write_index_parquet(table, tmp)

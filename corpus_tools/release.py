@@ -13,7 +13,9 @@ per-utterance records that become ``data/utterances.parquet``. Outputs:
     through :func:`corpus_tools.atomic.atomic_path` (temp name + rename): rebuilding a
     staging file gives it a new inode and leaves the released one untouched. A tool that
     edited a staging file *in place* would change the release too; ``corpus-tools verify``
-    detects that.
+    detects that. Payload files are made readable by all (as the umask allows): the
+    stages' ``mkstemp`` files are 0600. A build killed by a signal can leave its
+    ``.part`` directory behind; it is never mistaken for a release and can be deleted.
 ``manifests/<name>-<version>/``
     The version record, committed to git: ``manifest-sha256.txt`` (byte-identical to the
     release's) and ``version.json`` (counts and hashes per subtree, the root hash, tool
@@ -41,6 +43,7 @@ import importlib.metadata
 import json
 import os
 import re
+import secrets
 import shutil
 import subprocess
 import tempfile
@@ -62,7 +65,7 @@ from corpus_tools.bag import (
     write_tag_files,
 )
 from corpus_tools.errors import CorpusError
-from corpus_tools.index import INDEX_NAME, build_utterance_index, write_utterance_index
+from corpus_tools.index import INDEX_NAME, build_utterance_index, write_index_parquet
 from corpus_tools.manifest import (
     MANIFEST_NAME,
     FileDigest,
@@ -169,6 +172,24 @@ class ReleaseResult:
     subtrees: Mapping[str, SubtreeSummary] = field(default_factory=dict)
     transfer: str | None = None
     record_diff: ManifestDiff | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (a receipt for a workflow rule); paths as strings."""
+        return {
+            "name": self.name,
+            "version": self.version,
+            "root_sha256": self.root_sha256,
+            "status": self.status,
+            "release_dir": None if self.release_dir is None else str(self.release_dir),
+            "record_dir": str(self.record_dir),
+            "files": self.n_files,
+            "bytes": self.total_bytes,
+            "utterances": self.n_utterances,
+            "subtrees": {s: v.sha256 for s, v in self.subtrees.items()},
+            "differs_from_record": None
+            if self.record_diff is None
+            else self.record_diff.subtrees(),
+        }
 
     def summary(self) -> str:
         """One paragraph for the command line."""
@@ -346,6 +367,38 @@ def _staging_files(staging: Path) -> list[str]:
     return rels
 
 
+def _make_temp_dir(root_dir: Path, release_name: str) -> Path:
+    """Create ``.<release>.<random>.part`` in ``root_dir`` (mode from the umask).
+
+    Not :func:`tempfile.mkdtemp`: its mode 0700 would carry over to the release.
+    """
+    for _ in range(100):
+        tmp = root_dir / f".{release_name}.{secrets.token_hex(6)}.part"
+        try:
+            tmp.mkdir()
+        except FileExistsError:
+            continue
+        return tmp
+    raise CorpusError("cannot create a temporary release directory", path=root_dir)
+
+
+def _make_readable(data_dir: Path, payload: Sequence[str]) -> None:
+    """Add read permission (as far as the umask allows) to every payload file.
+
+    Files written through :func:`corpus_tools.atomic.atomic_path` are created by
+    ``mkstemp`` with mode 0600; a corpus is meant to be read by others. With hard links
+    this also changes the staging file's mode (never its content).
+    """
+    umask = os.umask(0)
+    os.umask(umask)
+    wanted = 0o444 & ~umask
+    for rel in payload:
+        path = data_dir.parent / rel
+        mode = path.stat().st_mode & 0o7777
+        if mode & wanted != wanted:
+            path.chmod(mode | wanted)
+
+
 def _populate(staging: Path, rels: Sequence[str], data_dir: Path) -> str:
     """Hard-link (or copy) staging files into ``data_dir``; return how."""
     linked = copied = 0
@@ -512,7 +565,7 @@ def assemble_release(
 
     if mode != "release":
         with tempfile.TemporaryDirectory(prefix="corpus-index-") as td:
-            write_utterance_index(table, Path(td) / INDEX_NAME)
+            write_index_parquet(table, Path(td) / INDEX_NAME)
             digests = {f"data/{k}": v for k, v in hash_files(staging, rels).items()}
             digests[f"data/{INDEX_NAME}"] = hash_files(td, [INDEX_NAME])[INDEX_NAME]
         content = _content(dict(sorted(digests.items())), **common)
@@ -539,10 +592,11 @@ def assemble_release(
     target = root_dir / release_name
     if target.resolve().is_relative_to(staging.resolve()):
         raise CorpusError("the release directory must not lie inside staging", path=target)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{release_name}.", suffix=".part", dir=root_dir))
+    tmp = _make_temp_dir(root_dir, release_name)
     try:
         transfer = _populate(staging, rels, tmp / "data")
-        write_utterance_index(table, tmp / "data" / INDEX_NAME)
+        write_index_parquet(table, tmp / "data" / INDEX_NAME)
+        _make_readable(tmp / "data", payload)
         content = _content(hash_files(tmp, payload), **common)
         diff = _record_diff(record_dir, content.entries)
         if diff is not None and not diff.identical:

@@ -412,3 +412,46 @@ def test_release_command_line(tmp_path, capsys):
     assert "F01/half: 1 changed" in capsys.readouterr().out
     assert cli.main(args) == 2
     assert "bump the version" in capsys.readouterr().err
+
+
+def test_damaged_existing_release_is_left_alone(tmp_path):
+    staging, records = make_staging(tmp_path)
+    first = build(tmp_path, staging, records)
+    damaged = first.release_dir / "data" / "F01" / "full" / "video" / "a02.dv"
+    damaged.unlink()  # break the link so that staging keeps the good bytes
+    damaged.write_bytes(b"bit rot")
+    with pytest.raises(CorpusError, match="no longer matches its own manifest") as err:
+        build(tmp_path, staging, records)
+    assert "changed data/F01/full/video/a02.dv" in str(err.value)
+    assert damaged.read_bytes() == b"bit rot"  # reported, not repaired or replaced
+
+
+def test_release_is_readable_and_deterministic_across_processes(tmp_path):
+    staging, records = make_staging(tmp_path)
+    private = staging / "F01" / "full" / "audio" / "a01.wav"
+    private.chmod(0o600)  # as written by mkstemp in atomic_path
+    seg = tmp_path / "seg.json"
+    seg.write_text(json.dumps(records))
+    inproc = build(tmp_path / "a", staging, records)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert (inproc.release_dir.stat().st_mode & 0o777) == 0o777 & ~umask
+    rel = inproc.release_dir / "data" / "F01" / "full" / "audio" / "a01.wav"
+    assert rel.stat().st_mode & 0o444 == 0o444 & ~umask
+    # a second build in a fresh interpreter with another hash seed: same bytes
+    receipt = tmp_path / "receipt.json"
+    env = {**os.environ, "PYTHONHASHSEED": "12345"}
+    cmd = [
+        sys.executable, "-m", "corpus_tools.cli", "release",
+        "--staging", str(staging), "--records", str(seg),
+        "--corpus-root", str(tmp_path / "b" / "corpus"), "--name", "avcorpus",
+        "--version", "1.0.0", "--manifests-dir", str(tmp_path / "b" / "manifests"),
+        "--receipt", str(receipt),
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+    assert proc.returncode == 0, proc.stderr
+    other = tmp_path / "b" / "corpus" / "avcorpus-1.0.0"
+    for name in ("manifest-sha256.txt", "data/utterances.parquet"):
+        assert (other / name).read_bytes() == (inproc.release_dir / name).read_bytes()
+    done = json.loads(receipt.read_text())
+    assert done["status"] == "created" and done["root_sha256"] == inproc.root_sha256

@@ -8,7 +8,9 @@ Exit status: 0 when the release was created, was already there unchanged, or (wi
 from __future__ import annotations
 
 import argparse
+import json
 
+from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
 from corpus_tools.index import load_records, load_texts
 from corpus_tools.release import assemble_release
@@ -47,6 +49,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--bag-info", action="append", type=_label_value, default=[], metavar="LABEL=VALUE",
         help="extra bag-info.txt label (repeatable), e.g. Source-Organization=ATR",
     )  # fmt: skip
+    p.add_argument(
+        "--receipt", metavar="FILE.json",
+        help="also write the result (status, root hash, counts) as JSON, e.g. for a rule",
+    )  # fmt: skip
     mode = p.add_mutually_exclusive_group()
     mode.add_argument(
         "--check-only", action="store_true",
@@ -81,4 +87,7 @@ def run(args: argparse.Namespace) -> int:
         mode=mode,
     )
     print(result.summary())
+    if args.receipt:
+        text = json.dumps(result.to_dict(), indent=2, sort_keys=True) + "\n"
+        write_text_atomic(args.receipt, text)
     return 1 if result.status == "differs" else 0
