@@ -48,7 +48,7 @@ from __future__ import annotations
 
 import os
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,7 +58,7 @@ import numpy as np
 
 from corpus_tools.atomic import atomic_path
 from corpus_tools.errors import CorpusError
-from corpus_tools.io.c3d_raw import read_raw_header
+from corpus_tools.io.c3d_raw import float_layout, read_float_points, read_raw_header
 from corpus_tools.timecode import FRAME_RATE, format_timecode, parse_timecode
 
 __all__ = [
@@ -180,30 +180,94 @@ def _fail(path: str | os.PathLike[str], message: str) -> CorpusError:
     return CorpusError(message, path=path)
 
 
-def _open_c3d(path: str | os.PathLike[str]) -> tuple[ezc3d.c3d, Path]:
-    """Open ``path`` with ezc3d, turning every failure into a :class:`CorpusError`."""
-    p = Path(path)
-    if not p.is_file():
-        raise _fail(p, "no such C3D file" if not p.exists() else "not a file")
-    raw = read_raw_header(p)
+@dataclass(frozen=True)
+class _Source:
+    """An opened C3D: parameter values, header facts and a loader of frame windows."""
+
+    path: Path
+    params: dict[str, dict[str, Any]]  # group -> name -> value (arrays / lists of str)
+    first_frame: int  # 0-based header first frame
+    header_rate_hz: float
+    n_points: int
+    n_frames: int
+    load: Callable[[np.ndarray, int, int], tuple[np.ndarray, np.ndarray]]
+
+
+def _ezc3d_source(p: Path) -> _Source:
     try:
         c3d = ezc3d.c3d(str(p))
     except Exception as exc:  # ezc3d raises RuntimeError / OSError on foreign files
         raise _fail(p, f"not a readable C3D file (ezc3d: {exc})") from exc
-    n_read = int(c3d["data"]["points"].shape[2])
+    params = {
+        group: {name: par["value"] for name, par in grp.items() if name != "__METADATA__"}
+        for group, grp in c3d["parameters"].items()
+    }
+    pts = c3d["data"]["points"]  # (4, n_points, n_frames)
+    res = c3d["data"]["meta_points"]["residuals"]  # (1, n_points, n_frames)
+
+    def load(columns: np.ndarray, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+        r = np.ascontiguousarray(res[0, columns, start:stop].T, dtype=np.float32)
+        xyz = pts[:3, columns, start:stop].transpose(2, 1, 0)
+        xyz = np.ascontiguousarray(xyz, dtype=np.float64)
+        xyz[r < 0] = np.nan
+        return xyz, r
+
+    return _Source(
+        path=p,
+        params=params,
+        first_frame=int(c3d["header"]["points"]["first_frame"]),
+        header_rate_hz=float(c3d["header"]["points"]["frame_rate"]),
+        n_points=int(pts.shape[1]),
+        n_frames=int(pts.shape[2]),
+        load=load,
+    )
+
+
+def _open(path: str | os.PathLike[str], *, engine: str = "auto") -> _Source:
+    """Open ``path``; every failure becomes a :class:`CorpusError` naming the file.
+
+    ``engine``: ``"auto"`` reads Intel float files with numpy (memory-mapped windows)
+    and everything else with ezc3d; ``"ezc3d"`` forces ezc3d (tests compare the two).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise _fail(p, "no such C3D file" if not p.exists() else "not a file")
+    raw = read_raw_header(p)
+    layout = float_layout(p, raw) if engine == "auto" else None
+    if layout is not None:
+        params: dict[str, dict[str, Any]] = layout.params
+        available = layout.n_frames
+    else:
+        src = _ezc3d_source(p)
+        params, available = src.params, src.n_frames
     expected = raw.promised_frames
-    trial = c3d["parameters"].get("TRIAL", {})
+    trial = params.get("TRIAL", {})
     if "ACTUAL_START_FIELD" in trial and "ACTUAL_END_FIELD" in trial:
-        start = _long_field(trial["ACTUAL_START_FIELD"]["value"])
-        end = _long_field(trial["ACTUAL_END_FIELD"]["value"])
+        start = _long_field(trial["ACTUAL_START_FIELD"])
+        end = _long_field(trial["ACTUAL_END_FIELD"])
         if start is not None and end is not None and end >= start:
             expected = max(expected, end - start + 1)
-    if raw.n_points > 0 and n_read < expected:
+    if raw.n_points > 0 and available < expected:
         raise _fail(
             p,
-            f"truncated C3D file: it promises {expected} frames but holds only {n_read}",
+            f"truncated C3D file: it promises {expected} frames but holds only {available}",
         )
-    return c3d, p
+    if layout is None:
+        return src
+    n_frames = min(available, expected) if expected > 0 else available
+
+    def load(columns: np.ndarray, start: int, stop: int) -> tuple[np.ndarray, np.ndarray]:
+        return read_float_points(p, layout, columns, start, stop)
+
+    return _Source(
+        path=p,
+        params=params,
+        first_frame=layout.first_frame,
+        header_rate_hz=layout.header_rate_hz,
+        n_points=layout.n_points,
+        n_frames=n_frames,
+        load=load,
+    )
 
 
 def _long_field(value: Any) -> int | None:
@@ -216,21 +280,17 @@ def _long_field(value: Any) -> int | None:
     return low + (high << 16)
 
 
-def _first_field(c3d: ezc3d.c3d) -> int:
+def _first_field(src: _Source) -> int:
     """1-based capture frame number of the file's first frame."""
-    trial = c3d["parameters"].get("TRIAL", {})
-    if "ACTUAL_START_FIELD" in trial:
-        start = _long_field(trial["ACTUAL_START_FIELD"]["value"])
+    if "ACTUAL_START_FIELD" in src.params.get("TRIAL", {}):
+        start = _long_field(src.params["TRIAL"]["ACTUAL_START_FIELD"])
         if start is not None and start > 0:
             return start
-    return int(c3d["header"]["points"]["first_frame"]) + 1
+    return src.first_frame + 1
 
 
-def _param(c3d: ezc3d.c3d, group: str, name: str) -> Any | None:
-    grp = c3d["parameters"].get(group)
-    if grp is None or name not in grp:
-        return None
-    return grp[name]["value"]
+def _param(src: _Source, group: str, name: str) -> Any | None:
+    return src.params.get(group, {}).get(name)
 
 
 def _first_int(value: Any) -> int | None:
@@ -276,26 +336,24 @@ def _timecode_frame(label: str, drop: bool, path: Path) -> int:
     return ((hh * 60 + mm) * 60 + ss) * 30 + ff
 
 
-def _read_timecode(
-    c3d: ezc3d.c3d, path: Path
-) -> tuple[int | None, int, int | None, bool | None]:
+def _read_timecode(src: _Source) -> tuple[int | None, int, int | None, bool | None]:
     """``(start_tc_frame, start_subframe, subframes_per_frame, drop_frame)``."""
-    group = c3d["parameters"].get("TIMECODE")
-    if group is None:
+    path = src.path
+    if "TIMECODE" not in src.params:
         return None, 0, None, None
-    codes = _param(c3d, "TIMECODE", "TIMECODES")
+    codes = _param(src, "TIMECODE", "TIMECODES")
     codes = [str(c).strip() for c in (codes or []) if str(c).strip()]
-    spf = _first_int(_param(c3d, "TIMECODE", "SUBFRAMESPERFRAME"))
+    spf = _first_int(_param(src, "TIMECODE", "SUBFRAMESPERFRAME"))
     if spf is not None and spf < 1:
         raise _fail(path, f"TIMECODE:SUBFRAMESPERFRAME is {spf}; it must be at least 1")
-    drop_value = _first_int(_param(c3d, "TIMECODE", "DROP_FRAMES"))
+    drop_value = _first_int(_param(src, "TIMECODE", "DROP_FRAMES"))
     if not codes:
         return None, 0, spf, None if drop_value is None else bool(drop_value)
     label = codes[0]
     drop = bool(drop_value) if drop_value is not None else (";" in label)
     tc0 = _timecode_frame(label, drop, path)
-    field = _first_int(_param(c3d, "TIMECODE", "FIELD_NUMBERS"))
-    offset = _first_int(_param(c3d, "TIMECODE", "OFFSETS")) or 0
+    field = _first_int(_param(src, "TIMECODE", "FIELD_NUMBERS"))
+    offset = _first_int(_param(src, "TIMECODE", "OFFSETS")) or 0
     if spf is None:
         # without subframes we can only say which video frame the file starts in
         return tc0, 0, None, drop
@@ -304,10 +362,8 @@ def _read_timecode(
             path,
             f"TIMECODE:OFFSETS is {offset}: not a subframe index 0..{spf - 1}",
         )
-    lead = 0 if field is None else field - _first_field(c3d)
-    q = (
-        offset - lead
-    )  # subframe position of mocap index 0 from the start of video frame tc0
+    lead = 0 if field is None else field - _first_field(src)
+    q = offset - lead  # subframe of mocap index 0, counted from the start of tc0
     start_tc = tc0 + q // spf
     if start_tc < 0:
         raise _fail(path, f"TIMECODE places the first frame before 00:00:00;00 ({label})")
@@ -319,29 +375,41 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
     return arr
 
 
-def _trial_from_c3d(
-    c3d: ezc3d.c3d, path: Path, marker_names: Sequence[str] | None
-) -> MocapTrial:
-    raw_labels = [str(s) for s in (_param(c3d, "POINT", "LABELS") or [])]
-    pts = c3d["data"]["points"]  # (4, n_markers, n_frames)
-    res = c3d["data"]["meta_points"]["residuals"]  # (1, n_markers, n_frames)
-    n_markers = int(pts.shape[1])
-    if len(raw_labels) < n_markers:  # LABELS2, LABELS3 ... for more than 255 markers
-        i = 2
-        while (
-            len(raw_labels) < n_markers and _param(c3d, "POINT", f"LABELS{i}") is not None
-        ):
-            raw_labels += [str(s) for s in _param(c3d, "POINT", f"LABELS{i}")]
-            i += 1
-    if len(raw_labels) != n_markers:
-        raise _fail(path, f"{len(raw_labels)} POINT:LABELS for {n_markers} points")
-    labels, subject = _split_labels(raw_labels, path)
-    rate = _param(c3d, "POINT", "RATE")
-    rate_hz = float(np.asarray(rate).ravel()[0]) if rate is not None and len(rate) else 0.0
-    if rate_hz <= 0:
-        rate_hz = float(c3d["header"]["points"]["frame_rate"])
+def _labels_of(src: _Source) -> list[str]:
+    labels = [str(s) for s in (_param(src, "POINT", "LABELS") or [])]
+    i = 2  # LABELS2, LABELS3 ... hold labels beyond the 255th
+    while len(labels) < src.n_points and _param(src, "POINT", f"LABELS{i}") is not None:
+        labels += [str(s) for s in _param(src, "POINT", f"LABELS{i}")]
+        i += 1
+    if len(labels) != src.n_points:
+        raise _fail(src.path, f"{len(labels)} POINT:LABELS for {src.n_points} points")
+    return labels
 
-    columns: np.ndarray | slice = slice(None)
+
+def _require_points(src: _Source) -> None:
+    if src.n_points == 0 or src.n_frames == 0:
+        raise _fail(
+            src.path,
+            f"no 3D points ({src.n_points} markers, {src.n_frames} frames): "
+            "not a marker capture",
+        )
+
+
+def _trial(
+    src: _Source,
+    marker_names: Sequence[str] | None,
+    frames: tuple[int, int] | None,
+    tc_range: tuple[int, int] | None,
+) -> MocapTrial:
+    path = src.path
+    labels, subject = _split_labels(_labels_of(src), path)
+    rate = _param(src, "POINT", "RATE")
+    rate_arr = np.asarray(rate if rate is not None else [], dtype=np.float64).ravel()
+    rate_hz = float(rate_arr[0]) if rate_arr.size else 0.0
+    if rate_hz <= 0:
+        rate_hz = src.header_rate_hz
+
+    columns = np.arange(len(labels), dtype=np.intp)
     if marker_names is not None:
         wanted = list(marker_names)
         dupes = sorted({m for m in wanted if wanted.count(m) > 1})
@@ -357,13 +425,39 @@ def _trial_from_c3d(
         columns = np.array([index[m] for m in wanted], dtype=np.intp)
         labels = tuple(wanted)
 
-    residuals = np.ascontiguousarray(res[0, columns, :].T, dtype=np.float32)
-    points = np.ascontiguousarray(pts[:3, columns, :].transpose(2, 1, 0), dtype=np.float64)
-    points[residuals < 0] = np.nan
-    start_tc, start_sub, spf, drop = _read_timecode(c3d, path)
+    start_tc, start_sub, spf, drop = _read_timecode(src)
+    first, stop = 0, src.n_frames
+    if tc_range is not None:
+        if frames is not None:
+            raise _fail(path, "give frames or tc_range, not both")
+        if start_tc is None or spf is None:
+            raise _fail(
+                path,
+                "no TIMECODE group: cannot place the trial on the video timeline",
+            )
+        tc_in, tc_out = (int(t) for t in tc_range)
+        first = (tc_in - start_tc) * spf - start_sub
+        stop = (tc_out - start_tc) * spf - start_sub
+        what = f"mocap frames of video frames [{tc_in}, {tc_out}):"
+    elif frames is not None:
+        first, stop = (int(f) for f in frames)
+        what = "mocap frames"
+    if tc_range is not None or frames is not None:
+        if not 0 <= first < stop <= src.n_frames:
+            raise _fail(
+                path,
+                f"{what} [{first}, {stop}) are outside the trial's [0, {src.n_frames})",
+            )
+        if start_tc is not None and spf is not None:
+            q, start_sub = divmod(start_sub + first, spf)
+            start_tc += q
+        elif first:
+            start_tc = None
+
+    points, residuals = src.load(columns, first, stop)
     return MocapTrial(
         path=str(path),
-        labels=labels,
+        labels=tuple(labels),
         subject=subject,
         points=_frozen(points),
         residuals=_frozen(residuals),
@@ -375,20 +469,14 @@ def _trial_from_c3d(
     )
 
 
-def _require_points(c3d: ezc3d.c3d, path: Path) -> None:
-    n_points = int(c3d["data"]["points"].shape[1])
-    n_frames = int(c3d["data"]["points"].shape[2])
-    if n_points == 0 or n_frames == 0:
-        raise _fail(
-            path,
-            f"no 3D points ({n_points} markers, {n_frames} frames): not a marker capture",
-        )
-
-
 def read_c3d(
-    path: str | os.PathLike[str], *, marker_names: Sequence[str] | None = None
+    path: str | os.PathLike[str],
+    *,
+    marker_names: Sequence[str] | None = None,
+    frames: tuple[int, int] | None = None,
+    tc_range: tuple[int, int] | None = None,
 ) -> MocapTrial:
-    """Read a C3D trial.
+    """Read a C3D trial, or a window of it.
 
     Parameters
     ----------
@@ -397,6 +485,16 @@ def read_c3d(
     marker_names
         If given, return only these markers (names without subject prefix), in this order;
         markers absent from the file are refused, all named in one message.
+    frames
+        ``(first, stop)``: only mocap frames ``[first, stop)`` of the file.
+    tc_range
+        ``(tc_in, tc_out)`` timeline video frames (``tc_out`` exclusive): exactly the
+        mocap frames of those video frames, through the TIMECODE group. The returned
+        trial's timecode fields describe its own first frame.
+
+    Intel floating-point files (what Vicon Nexus and :func:`write_c3d` produce) are read
+    through a memory map, so a window costs memory for the window only; other files go
+    through ezc3d, which loads the whole file (about 15x its size in memory).
 
     Returns
     -------
@@ -408,11 +506,12 @@ def read_c3d(
     ------
     CorpusError
         The file is missing, not a C3D, truncated, holds no 3D points, has colliding
-        labels, a malformed TIMECODE group, or lacks a requested marker.
+        labels, a malformed TIMECODE group, lacks a requested marker, or the window
+        lies outside the trial.
     """
-    c3d, p = _open_c3d(path)
-    _require_points(c3d, p)
-    return _trial_from_c3d(c3d, p, marker_names)
+    src = _open(path)
+    _require_points(src)
+    return _trial(src, marker_names, frames, tc_range)
 
 
 # --------------------------------------------------------------------------------------
@@ -735,18 +834,13 @@ def probe_c3d(
         TIMECODE group, non-drop-frame timecode, SUBFRAMESPERFRAME inconsistent with the
         rate, or a head reference marker missing.
     """
-    c3d, p = _open_c3d(path)
-    n_points = int(c3d["data"]["points"].shape[1])
-    n_frames = int(c3d["data"]["points"].shape[2])
-    if n_points == 0 or n_frames == 0:
-        raise _fail(
-            p,
-            f"no 3D points ({n_points} markers, {n_frames} frames): not a marker capture",
-        )
-    trial = _trial_from_c3d(c3d, p, None)
+    src = _open(path)
+    p = src.path
+    _require_points(src)
+    trial = _trial(src, None, None, None)
     if abs(trial.rate_hz - expected_rate_hz) > 1e-6 * expected_rate_hz:
         raise _fail(p, f"rate {trial.rate_hz:g} Hz, expected {expected_rate_hz:g} Hz")
-    if "TIMECODE" not in c3d["parameters"] or trial.start_tc_frame is None:
+    if "TIMECODE" not in src.params or trial.start_tc_frame is None:
         raise _fail(p, "no TIMECODE group: cannot place the trial on the video timeline")
     if trial.drop_frame is False:
         raise _fail(

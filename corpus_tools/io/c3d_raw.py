@@ -23,9 +23,17 @@ import struct
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from corpus_tools.errors import CorpusError
 
-__all__ = ["RawC3DHeader", "read_raw_header"]
+__all__ = [
+    "FloatLayout",
+    "RawC3DHeader",
+    "float_layout",
+    "read_float_points",
+    "read_raw_header",
+]
 
 _PROC_DEC = 85
 _PROC_MIPS = 86
@@ -157,3 +165,204 @@ def read_raw_header(path: Path) -> RawC3DHeader:
         point_frames=_point_frames(params, endian, processor),
         processor=processor,
     )
+
+
+# --------------------------------------------------------------------------------------
+# a numpy reader for the common case: Intel byte order, floating-point 3D data
+#
+# ezc3d builds one C++ object per point and frame (about 15x the file size in memory:
+# 1.2 GB and 7.5 s for 137 markers x 36000 frames, measured); a take read for cutting
+# needs only a window of it. Vicon Nexus and our own writer produce Intel float files, so
+# those are read here with a memory map, frame windows and marker subsets, and give
+# bit-identical results to ezc3d (tested). Anything else goes through ezc3d.
+
+_PROC_INTEL = 84
+
+
+@dataclass(frozen=True)
+class FloatLayout:
+    """Where the frames of an Intel float C3D lie and what the parameters say.
+
+    Attributes
+    ----------
+    params
+        ``{group: {name: value}}``: numeric values as numpy arrays shaped as stored
+        (Fortran order, like ezc3d), CHAR values as lists of right-stripped strings.
+    data_offset
+        Byte offset of frame 0.
+    n_points, n_analog
+        3D points and analog samples per frame (float32 each; a point is 4 of them).
+    n_frames
+        Whole frames the file holds.
+    first_frame
+        0-based header first frame (header word 4 minus 1, at least 0), as ezc3d gives.
+    header_rate_hz
+        Header word 11.
+    """
+
+    params: dict[str, dict[str, object]]
+    data_offset: int
+    n_points: int
+    n_analog: int
+    n_frames: int
+    first_frame: int
+    header_rate_hz: float
+
+    @property
+    def point_scale(self) -> float:
+        """``|POINT:SCALE|`` as ezc3d uses it (float32 widened to float64)."""
+        value = self.params["POINT"]["SCALE"]
+        return abs(float(np.float32(np.asarray(value).ravel()[0])))
+
+
+def _decode_parameters(params: bytes) -> dict[str, dict[str, object]] | None:
+    """All parameters of an Intel parameter section; None if it cannot be decoded."""
+    groups: dict[int, str] = {}
+    raw: list[tuple[int, str, object]] = []
+    off = 4
+    n = len(params)
+    while off + 2 <= n:
+        n_chars = abs(struct.unpack_from("b", params, off)[0])
+        gid = struct.unpack_from("b", params, off + 1)[0]
+        if n_chars == 0:
+            break
+        name_end = off + 2 + n_chars
+        if name_end + 2 > n:
+            return None
+        name = params[off + 2 : name_end].decode("latin-1").strip()  # case kept, as ezc3d
+        (next_off,) = struct.unpack_from("<h", params, name_end)
+        if gid < 0:
+            groups[-gid] = name
+        elif gid > 0:
+            if name_end + 4 > n:
+                return None
+            kind = struct.unpack_from("b", params, name_end + 2)[0]
+            ndims = params[name_end + 3]
+            dims = list(params[name_end + 4 : name_end + 4 + ndims])
+            data = name_end + 4 + ndims
+            size = {-1: 1, 1: 1, 2: 2, 4: 4}.get(kind)
+            if size is None:
+                return None
+            count = int(np.prod(dims)) if dims else 1
+            if data + count * size > n:
+                return None
+            blob = params[data : data + count * size]
+            value: object
+            if kind == -1:
+                text = blob.decode("latin-1")
+                if len(dims) <= 1:
+                    value = [text.rstrip()] if count else []
+                else:
+                    width = dims[0]
+                    n_strings = int(np.prod(dims[1:]))
+                    value = [
+                        text[i * width : (i + 1) * width].rstrip() for i in range(n_strings)
+                    ]
+            else:
+                dtype = {1: "<i1", 2: "<i2", 4: "<f4"}[kind]
+                arr = np.frombuffer(blob, dtype=dtype).astype(
+                    np.float64 if kind == 4 else np.int64
+                )
+                value = arr.reshape(dims[::-1]).T if len(dims) > 1 else arr
+            raw.append((gid, name, value))
+        if next_off <= 0:
+            break
+        off = name_end + next_off
+    out: dict[str, dict[str, object]] = {}
+    for gid, name, value in raw:
+        group = groups.get(gid)
+        if group is None:
+            return None
+        out.setdefault(group, {})[name] = value
+    return out
+
+
+def float_layout(path: Path, header: RawC3DHeader) -> FloatLayout | None:
+    """The layout of an Intel float file, or None if the numpy reader should not be used.
+
+    None for other processors, integer data, unusual parameter sections, or a header
+    that disagrees with its parameters (ezc3d then handles the file).
+    """
+    if header.processor != _PROC_INTEL:
+        return None
+    with path.open("rb") as f:
+        head = f.read(512)
+        f.seek((head[0] - 1) * 512)
+        first_block = f.read(512)
+        params_bytes = first_block + f.read(max(first_block[2] - 1, 0) * 512)
+    params = _decode_parameters(params_bytes)
+    if params is None or "POINT" not in params:
+        return None
+    point = params["POINT"]
+    words = struct.unpack("<HHHHHfHHf", head[2:24])
+    n_points, n_analog, first, _last, _gap, scale, data_start, _ratio, rate = words
+    try:
+        used = int(np.asarray(point["USED"]).ravel()[0])
+        p_scale = float(np.asarray(point["SCALE"]).ravel()[0])
+        p_start = int(np.asarray(point["DATA_START"]).ravel()[0])
+    except (KeyError, IndexError, TypeError, ValueError):
+        return None
+    if used != n_points or p_scale >= 0 or scale >= 0 or p_start != data_start:
+        return None
+    if data_start < 2 or any(k.startswith("LABELS") and k != "LABELS" for k in point):
+        return None
+    rotations = params.get("ROTATION", {}).get("USED")
+    if rotations is not None and np.asarray(rotations).size and np.any(rotations):
+        return None  # rotation blocks follow the points in each frame
+    frame_bytes = 4 * (4 * n_points + n_analog)
+    offset = (data_start - 1) * 512
+    size = path.stat().st_size
+    n_frames = max(size - offset, 0) // frame_bytes if frame_bytes else 0
+    return FloatLayout(
+        params=params,
+        data_offset=offset,
+        n_points=n_points,
+        n_analog=n_analog,
+        n_frames=int(n_frames),
+        first_frame=max(first - 1, 0),
+        header_rate_hz=float(rate),
+    )
+
+
+def read_float_points(
+    path: Path,
+    layout: FloatLayout,
+    columns: np.ndarray,
+    start: int,
+    stop: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Frames ``[start, stop)`` of markers ``columns`` from an Intel float file.
+
+    Returns
+    -------
+    points
+        ``(stop - start, len(columns), 3)`` float64 mm, NaN where the residual word is
+        negative (a gap).
+    residuals
+        ``(stop - start, len(columns))`` float32 mm, -1 at gaps, decoded as ezc3d 1.7.2
+        does (``(int(word) >> 8) * |POINT:SCALE|``; the C3D guide puts the residual in
+        the low byte, but reading the way ezc3d writes keeps our round trips exact).
+    """
+    n_cols = len(columns)
+    if stop <= start or n_cols == 0:
+        return np.empty((max(stop - start, 0), n_cols, 3)), np.empty(
+            (max(stop - start, 0), n_cols), dtype=np.float32
+        )
+    record = np.dtype(
+        [("p", "<f4", (layout.n_points, 4)), ("a", "<f4", (layout.n_analog,))]
+    )
+    mm = np.memmap(
+        path, dtype=record, mode="r", offset=layout.data_offset, shape=(layout.n_frames,)
+    )
+    try:
+        block = np.asarray(mm["p"][start:stop][:, columns, :])  # copies the window only
+    finally:
+        del mm
+    word = block[:, :, 3]
+    gap = word < 0
+    quanta = (np.where(gap, 0, word).astype(np.int64) >> 8) & 0xFF
+    residuals = (quanta * layout.point_scale).astype(np.float32)
+    residuals[gap] = -1.0
+    points = block[:, :, :3].astype(np.float64)
+    points[gap] = np.nan
+    return points, residuals
