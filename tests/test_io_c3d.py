@@ -9,20 +9,24 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
+from typing import Any
 
 import ezc3d
 import numpy as np
 import pytest
 
 from corpus_tools.errors import CorpusError
+from corpus_tools.io import c3d as c3d_module
 from corpus_tools.io.c3d import (
     MAX_FRAMES,
     RESIDUAL_STEP_MM,
+    MocapTrial,
     probe_c3d,
     read_c3d,
     write_c3d,
     write_segment,
 )
+from corpus_tools.io.c3d_raw import float_layout, read_raw_header
 from corpus_tools.timecode import format_timecode, parse_timecode
 
 FLOAT32_REL = 2.0**-24  # round-to-nearest float32 storage: |x - fl(x)| <= |x| * 2^-24
@@ -487,3 +491,103 @@ def test_vendor_truncated_copy_refused(tmp_path: Path) -> None:
     chopped.write_bytes((VENDOR / "Vicon.c3d").read_bytes()[:1_000_000])
     with pytest.raises(CorpusError, match=r"Vicon_chopped\.c3d: truncated.*580 frames"):
         read_c3d(chopped)
+
+
+# ------------------------------------------------- numpy reader against ezc3d, windows
+
+
+def _same_trial(a: MocapTrial, b: MocapTrial) -> None:
+    assert a.labels == b.labels and a.subject == b.subject
+    assert a.rate_hz == b.rate_hz
+    assert (a.start_tc_frame, a.start_subframe) == (b.start_tc_frame, b.start_subframe)
+    assert (a.subframes_per_frame, a.drop_frame) == (b.subframes_per_frame, b.drop_frame)
+    np.testing.assert_array_equal(a.points, b.points, strict=True)
+    np.testing.assert_array_equal(a.residuals, b.residuals, strict=True)
+
+
+def _both_engines(path: Path) -> tuple[Any, Any, Any]:
+    """The numpy and the ezc3d reading of ``path`` (private API) and the trial builder."""
+    fast = c3d_module._open(path)
+    slow = c3d_module._open(path, engine="ezc3d")
+    return fast, slow, c3d_module._trial
+
+
+def test_numpy_reader_equals_ezc3d_on_written_files(tmp_path: Path) -> None:
+    rng = np.random.default_rng(5)
+    for n_frames in (1, 3, 37, 400):  # small frames leave block padding after the data
+        pts, _ = _trial_arrays(n_frames, seed=n_frames)
+        res = rng.uniform(0.0, 2.5, size=pts.shape[:2])
+        path = tmp_path / f"t{n_frames}.c3d"
+        write_c3d(
+            path,
+            LABELS,
+            pts,
+            start_timecode="05:06:07;08",
+            residuals=res,
+            subject_prefix="F01",
+            start_subframe=1,
+            first_frame=12,
+        )
+        assert float_layout(path, read_raw_header(path)) is not None  # the fast path
+        fast, slow, trial = _both_engines(path)
+        assert fast.n_frames == slow.n_frames == n_frames
+        _same_trial(trial(fast, None, None, None), trial(slow, None, None, None))
+
+
+@needs_vendor
+@pytest.mark.parametrize("name", ["Vicon.c3d", "Qualisys.c3d", "BTS.c3d"])
+def test_numpy_reader_equals_ezc3d_on_vendor_files(name: str) -> None:
+    """Files with analog channels interleaved, camera masks and gaps."""
+    path = VENDOR / name
+    assert float_layout(path, read_raw_header(path)) is not None
+    fast, slow, trial = _both_engines(path)
+    _same_trial(trial(fast, None, None, None), trial(slow, None, None, None))
+    for group, params in slow.params.items():
+        for key, value in params.items():
+            if key not in fast.params.get(group, {}):
+                continue  # ezc3d adds defaults (ANALOG:FORMAT, ...) absent from the file
+            mine = fast.params[group][key]
+            if isinstance(value, list):
+                assert mine == value, (group, key)
+            else:
+                np.testing.assert_array_equal(mine, value, err_msg=f"{group}:{key}")
+
+
+def test_windows_by_frames_and_timecode(tmp_path: Path) -> None:
+    pts, _ = _trial_arrays(400)
+    path = tmp_path / "w.c3d"
+    write_c3d(path, LABELS, pts, start_timecode="00:00:59;27", start_subframe=2)
+    full = read_c3d(path)
+    start = parse_timecode("00:00:59;27")
+    tc_in, tc_out = parse_timecode("00:01:00;02"), parse_timecode("00:01:00;12")
+    clip = read_c3d(path, tc_range=(tc_in, tc_out), marker_names=["LIP_U", "JAW"])
+    first = (tc_in - start) * 4 - 2
+    assert first == 3 * 4 - 2
+    cols = [LABELS.index("LIP_U"), LABELS.index("JAW")]
+    np.testing.assert_array_equal(clip.points, full.points[first : first + 40][:, cols])
+    assert (clip.start_tc_frame, clip.start_subframe, clip.n_frames) == (tc_in, 0, 40)
+    assert clip.mocap_index_at(tc_in + 1) == 4
+    win = read_c3d(path, frames=(5, 9))
+    np.testing.assert_array_equal(win.points, full.points[5:9])
+    assert win.tc_frame_of(0) == full.tc_frame_of(5)
+    with pytest.raises(CorpusError, match=r"w\.c3d: .*\[396, 404\) are outside"):
+        read_c3d(path, frames=(396, 404))
+    with pytest.raises(CorpusError, match="outside"):
+        read_c3d(path, tc_range=(start - 1, start + 3))
+    write_c3d(tmp_path / "n.c3d", LABELS, pts, start_timecode=None)
+    with pytest.raises(CorpusError, match=r"n\.c3d: no TIMECODE group"):
+        read_c3d(tmp_path / "n.c3d", tc_range=(0, 1))
+
+
+def test_segment_from_window_equals_segment_from_full_trial(tmp_path: Path) -> None:
+    pts, _ = _trial_arrays(400)
+    src = tmp_path / "take.c3d"
+    write_c3d(src, LABELS, pts, start_timecode="00:03:00;10", subject_prefix="F01")
+    full = read_c3d(src)
+    tc_in, tc_out = full.start_tc_frame + 7, full.start_tc_frame + 52
+    a, b = tmp_path / "a.c3d", tmp_path / "b.c3d"
+    first = full.mocap_index_at(tc_in)
+    write_segment(full, a, first, (tc_out - tc_in) * 4, start_tc_frame=tc_in)
+    clip = read_c3d(src, tc_range=(tc_in, tc_out))
+    write_segment(clip, b, 0, clip.n_frames, start_tc_frame=tc_in)
+    assert _sha(a) == _sha(b)
