@@ -36,13 +36,14 @@ HEAD_REFS = ["HEAD_L", "HEAD_R", "NOSE"]
 
 
 def _vendor_dir() -> Path | None:
+    """``$CORPUS_TESTDATA`` (the testdata folder or c3d-vendors itself) if set, else
+    ``../shared/testdata/c3d-vendors`` beside the repository."""
     env = os.environ.get("CORPUS_TESTDATA")
-    candidates = []
     if env:
-        candidates += [Path(env) / "c3d-vendors", Path(env)]
-    candidates.append(
-        Path(__file__).resolve().parents[1].parent / "shared" / "testdata" / "c3d-vendors"
-    )
+        candidates = [Path(env) / "c3d-vendors", Path(env)]
+    else:
+        repo = Path(__file__).resolve().parents[1]
+        candidates = [repo.parent / "shared" / "testdata" / "c3d-vendors"]
     for cand in candidates:
         if (cand / "Vicon.c3d").is_file():
             return cand

@@ -8,16 +8,25 @@ a mocap frame is placed on the video timeline through the ``TIMECODE`` group and
 subframe count, never through a nominal rate (the capture is genlocked: each 29.97 fps video
 frame holds exactly ``SUBFRAMESPERFRAME`` = 4 mocap frames of a nominal "120 Hz" system).
 
-ezc3d is fast (137 markers x 7200 frames read in about 0.6 s) but has traps that this
-module hides (measured with ezc3d 1.7.2):
+Reading: Intel floating-point files (what Vicon Nexus and :func:`write_c3d` produce) are
+read with numpy through a memory map (:mod:`corpus_tools.io.c3d_raw`), bit-identical to
+ezc3d but about 10x faster and with memory for the requested window only; other files
+(DEC, integer data, rotations) go through ezc3d, which builds one C++ object per point and
+frame (137 markers x 36000 frames: 7.5 s and 1.2 GB, against 1.0 s and 0.3 GB). Writing
+goes through ezc3d. Traps of ezc3d 1.7.2 that this module hides (measured):
 
 * a truncated file reads "successfully" with fewer frames, and ezc3d rewrites the header
   frame range and ``POINT:FRAMES`` to what it read, so truncation is detected here from the
-  raw 512-byte header;
+  raw header and parameter bytes;
 * writing more than 65535 frames silently keeps only the first 65535 (refused here);
-* residuals are stored as 8 bits times ``|POINT:SCALE|`` and are truncated, not rounded,
-  and wrap modulo 256 (we write ``POINT:SCALE = -0.01``: 0.01 mm steps up to 2.55 mm, and
+* residuals are stored as 8 bits times ``|POINT:SCALE|``, truncated, not rounded, and
+  wrapped modulo 256 (we write ``POINT:SCALE = -0.01``: 0.01 mm steps up to 2.55 mm, and
   pass ``(k + 1/2)`` quanta so a re-written file keeps the same residuals);
+* ezc3d writes the residual in the high byte of the fourth word of a point and reads it
+  back from there, where the C3D user guide puts the camera mask (the residual belongs in
+  the low byte). Gaps (a negative word) are unaffected; residual values of third-party
+  files are therefore what ezc3d decodes, and we decode them the same way for
+  consistency;
 * a NaN point is written with residual 0 unless the residual is set to -1;
 * Python int lists given to ``c3d.add_parameter`` become FLOAT parameters, so INT
   parameters are built as ``ezc3d.ezc3d.Parameter`` with ``VecInt``;
@@ -773,6 +782,11 @@ def write_segment(
         raise CorpusError(
             f"mocap frames [{first_index}, {last}) are outside the trial's "
             f"[0, {trial.n_frames})",
+            path=trial.path,
+        )
+    if n_frames > MAX_FRAMES:
+        raise CorpusError(
+            f"a segment of {n_frames} frames does not fit a C3D (at most {MAX_FRAMES})",
             path=trial.path,
         )
     spf = trial.subframes_per_frame or 4
