@@ -1,0 +1,1090 @@
+"""Sync a take's DV audio to its DAT tape: offset and clock drift, robust, bounded memory.
+
+The DAT has no timecode and its crystal runs free, so the DAT time of a video instant is
+modelled as ``t_dat = offset_s + (1 + drift) * t_video`` with ``drift = drift_ppm * 1e-6``
+(``t_video`` = 0 at the take's first DV frame, DV audio sample 0). The paper took the
+maximum of one cross-correlation; with tens of ppm of drift that single lag is wrong by
+tens of milliseconds at the far end of a long take. Here:
+
+1. **Coarse lag.** Both signals are low-passed and decimated while streaming (to
+   ``coarse_rate_hz``, 2 kHz by default); up to three 30-s segments of the take (the
+   loudest in each third) are GCC-PHAT-correlated against the *whole* decimated tape, so a
+   take may start anywhere in it. Each segment's peak must stand clear of every other
+   lag (peak-to-sidelobe ratio) and the segments must agree with one clock line, or the
+   take is refused: the tape does not contain it, or the match is ambiguous.
+2. **Window lags.** In windows along the take (``window_s`` long every ``hop_s``), the DAT
+   around the predicted position is read at full rate, resampled onto the video clock at
+   the current drift estimate (soxr, so the peak does not smear) and correlated with the
+   camera window by band-limited GCC-PHAT, which whitens away the two microphones'
+   different colour; the peak is interpolated to a fraction of a sample (parabola).
+   A window is *confident* when its peak is ``min_window_psr`` times the highest
+   correlation elsewhere within +-(search + 10 ms): silence, clicks and noise are not.
+3. **Robust fit.** Theil-Sen on the confident windows, then iterated least squares on the
+   windows within ``outlier_k`` robust standard deviations (MAD) of the line. The windows
+   are then measured again around the fitted line with the fitted drift (pass 2) and fitted
+   once more. Standard errors come from the residual scatter, inflated by
+   ``sqrt(window_s / hop_s)`` when windows overlap (their errors are correlated).
+4. **Refusal.** Too few confident windows, too few of them on one line, a residual RMS
+   above ``max_residual_ms``, an implausible drift, or a take that runs off the tape raise
+   :class:`SyncRefusedError` naming the take and the tape: never a silent wrong answer.
+
+Memory. The video is streamed once: the decimated signal (8 kB per second at 2 kHz) and
+the full-rate windows are kept; when there would be more than ``max_windows`` windows the
+hop doubles and every other window is dropped, so a 60-minute take keeps at most
+``max_windows * window_s`` seconds of full-rate audio. The DAT is streamed once for its
+decimated copy and then only the windows are read. Peak memory is a few hundred MB for a
+60-minute take against a 70-minute tape, dominated by the coarse FFT (complex64).
+
+Channels. DV audio is the mean of its two channels (both are the camera mic); the DAT's
+channel 0 (overhead cardioid, the one that hears the room like the camera does) is used
+by default (``dat_channel``; ``None`` mixes both).
+
+Acoustic delay. The camera mic hears the speaker ``acoustic_delay_s`` later than the DAT
+mics (difference of the distances, about 2.9 ms per metre; a per-speaker constant). The
+windows measure camera-against-DAT; the picture of a sound heard by the camera at video
+time ``t`` was taken at ``t - acoustic_delay_s``, so the reported model refers to the
+picture: ``offset_s = offset_measured + (1 + drift) * acoustic_delay_s``. The window lags
+and ``coarse_lag_s`` in the result stay the measured (camera) ones.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import soxr
+from scipy import fft as sfft
+from scipy import signal, stats
+
+from corpus_tools.errors import CorpusError
+from corpus_tools.io import wav
+
+__all__ = [
+    "ArrayAudio",
+    "AudioSource",
+    "SyncParams",
+    "SyncRefusedError",
+    "SyncResult",
+    "WavAudio",
+    "estimate_sync",
+    "fit_tape_drift",
+]
+
+BLOCK_FRAMES = 1 << 18
+_COARSE_TOL_S = 5e-3  # assumed accuracy of a coarse segment lag (s)
+
+
+# --------------------------------------------------------------------------- types
+
+
+@dataclass(frozen=True)
+class SyncParams:
+    """Parameters of :func:`estimate_sync` (units in the names).
+
+    Attributes
+    ----------
+    window_s, hop_s
+        Length of the correlation windows and their initial spacing (s). The hop doubles
+        (dropping every other window) whenever a take would need more than
+        ``max_windows`` windows, which bounds memory for any take length.
+    max_windows
+        Most windows kept for one take.
+    band_hz
+        Band (Hz) the GCC-PHAT weighting keeps; outside it the camera mic hears little
+        but noise. Edges are raised-cosine tapered.
+    phat_beta
+        Exponent of the PHAT whitening (1 = full PHAT; lower keeps some of the spectrum).
+    coarse_rate_hz, coarse_cutoff_hz
+        Rate (Hz) of the decimated envelope of the coarse pass (must divide the audio
+        rate) and its low-pass cut-off (Hz).
+    coarse_segment_s, coarse_segments
+        Length (s) and most number of the take's segments located on the whole tape.
+    coarse_candidates, verify_windows
+        Envelope-correlation peaks per segment checked by waveform correlation, and the
+        number of (loudest) windows of the segment that check them.
+    min_coarse_psr
+        Least ratio of the best coarse candidate's verification score to the runner-up's
+        (below it the position on the tape is ambiguous).
+    max_drift_ppm
+        Largest plausible clock drift (ppm); a fit beyond it is refused.
+    min_window_psr
+        Least ratio of a window's peak to its highest sidelobe (1 ms away or more) for the
+        window to count as confident.
+    outlier_k, outlier_floor_ms
+        A confident window is an outlier when its residual exceeds ``outlier_k`` robust
+        standard deviations and ``outlier_floor_ms``.
+    min_windows
+        Fewest windows the fit must use.
+    min_inlier_fraction
+        Fewest fraction of the confident windows that must lie on the fitted line.
+    max_residual_ms
+        Largest residual RMS (ms) of the used windows.
+    max_outside_s
+        How much of the take (s) may lie outside the tape (before its start or after its
+        end) before the tape is said not to contain the take.
+    acoustic_delay_s
+        Camera-mic delay behind the DAT mics (s), see the module docstring for its sign.
+    dat_channel
+        DAT channel used (0 = overhead cardioid); ``None`` averages all channels.
+    """
+
+    window_s: float = 2.0
+    hop_s: float = 1.0
+    max_windows: int = 512
+    band_hz: tuple[float, float] = (200.0, 4000.0)
+    phat_beta: float = 1.0
+    coarse_rate_hz: int = 1000
+    coarse_cutoff_hz: float = 80.0
+    coarse_segment_s: float = 20.0
+    coarse_segments: int = 3
+    coarse_candidates: int = 5
+    verify_windows: int = 5
+    min_coarse_psr: float = 1.5
+    max_drift_ppm: float = 300.0
+    min_window_psr: float = 2.0
+    outlier_k: float = 4.0
+    outlier_floor_ms: float = 0.05
+    min_windows: int = 4
+    min_inlier_fraction: float = 0.5
+    max_residual_ms: float = 0.5
+    max_outside_s: float = 0.0
+    acoustic_delay_s: float = 0.0
+    dat_channel: int | None = 0
+
+    def __post_init__(self) -> None:
+        if not (self.window_s > 0 and self.hop_s > 0):
+            raise ValueError("window_s and hop_s must be positive")
+        if not 0 < self.band_hz[0] < self.band_hz[1]:
+            raise ValueError(f"band_hz must be increasing and positive, got {self.band_hz}")
+        if self.min_windows < 2 or self.max_windows < self.min_windows:
+            raise ValueError("need 2 <= min_windows <= max_windows")
+
+
+@dataclass(frozen=True)
+class SyncResult:
+    """Offset and drift of a DAT tape against one take's video clock.
+
+    ``t_dat = offset_s + (1 + drift_ppm * 1e-6) * t_video`` (s), ``t_video`` from the
+    take's first frame, ``t_dat`` from the tape's first sample.
+
+    Attributes
+    ----------
+    take, dat
+        Names of the take and the tape.
+    offset_s, offset_se_s
+        DAT time of the take's first DV frame (picture instant) and its standard error.
+    drift_ppm, drift_se_ppm
+        DAT clock rate error against the video clock and its standard error (ppm).
+    residual_rms_ms
+        RMS of the used windows' lags about the fitted line (ms).
+    windows_used, windows_rejected
+        Windows in the fit, and windows left out (not confident, outliers, off the tape).
+    confidence
+        Median peak-to-sidelobe ratio of the used windows.
+    coarse_psr
+        Peak-to-sidelobe ratio of the best coarse segment against the whole tape.
+    coarse_lag_s
+        Coarse lag ``t_dat - t_video`` (s) at the take's start, from the coarse pass.
+    window_times_s, window_lags_s, window_psr, window_used
+        Per window: video time of its centre (s), measured lag ``t_dat - t_video`` (s),
+        peak-to-sidelobe ratio, and whether the fit used it.
+    video_duration_s, dat_duration_s
+        Lengths of the take's audio and of the tape (s).
+    acoustic_delay_s
+        The acoustic delay that was applied to ``offset_s``.
+    polarity
+        +1, or -1 when one recorder's polarity is inverted.
+    """
+
+    take: str
+    dat: str
+    offset_s: float
+    drift_ppm: float
+    offset_se_s: float
+    drift_se_ppm: float
+    residual_rms_ms: float
+    windows_used: int
+    windows_rejected: int
+    confidence: float
+    coarse_psr: float
+    coarse_lag_s: float
+    window_times_s: tuple[float, ...]
+    window_lags_s: tuple[float, ...]
+    window_psr: tuple[float, ...]
+    window_used: tuple[bool, ...]
+    video_duration_s: float
+    dat_duration_s: float
+    acoustic_delay_s: float = 0.0
+    polarity: int = 1
+
+    def dat_time_s(self, t_video_s: float) -> float:
+        """DAT time (s) of video time ``t_video_s`` (s from the take's first frame)."""
+        return self.offset_s + (1.0 + self.drift_ppm * 1e-6) * t_video_s
+
+    def to_json_dict(self) -> dict[str, object]:
+        """A JSON-ready dict (tuples as lists, plain floats and ints)."""
+        d = asdict(self)
+        for k, v in d.items():
+            if isinstance(v, tuple):
+                d[k] = list(v)
+        return d
+
+
+class SyncRefusedError(CorpusError):
+    """The data cannot support a fit: the message says why and names take and tape."""
+
+
+class AudioSource(Protocol):
+    """Random-access audio: a DAT tape as a file or an array."""
+
+    @property
+    def n_frames(self) -> int:
+        """Frames (samples per channel)."""
+        ...
+
+    def iter_blocks(self, block_frames: int) -> Iterator[np.ndarray]:
+        """All frames as ``(k, channels)`` float blocks, in order."""
+        ...
+
+    def read(self, start: int, stop: int) -> np.ndarray:
+        """Frames ``[start, stop)`` (inside the source) as ``(k, channels)`` floats."""
+        ...
+
+
+@dataclass(frozen=True)
+class ArrayAudio:
+    """An in-memory (or memory-mapped) ``(n,)`` or ``(n, channels)`` signal."""
+
+    data: np.ndarray
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.data.shape[0])
+
+    def iter_blocks(self, block_frames: int) -> Iterator[np.ndarray]:
+        for a in range(0, self.n_frames, block_frames):
+            yield _as_float(self.data[a : a + block_frames])
+
+    def read(self, start: int, stop: int) -> np.ndarray:
+        return _as_float(self.data[start:stop])
+
+
+@dataclass(frozen=True)
+class WavAudio:
+    """A WAV file, read in blocks or ranges through :mod:`corpus_tools.io.wav`."""
+
+    path: Path
+    frames: int
+
+    @classmethod
+    def open(cls, path: str | os.PathLike[str], **expect: object) -> WavAudio:
+        """Probe ``path`` (a DAT capture by default, see :func:`~wav.probe_wav`)."""
+        info = wav.probe_wav(path, **expect)  # type: ignore[arg-type]
+        return cls(Path(path), info.n_samples)
+
+    @property
+    def n_frames(self) -> int:
+        return self.frames
+
+    def iter_blocks(self, block_frames: int) -> Iterator[np.ndarray]:
+        yield from wav.iter_blocks(self.path, block_frames)
+
+    def read(self, start: int, stop: int) -> np.ndarray:
+        return wav.read_range(self.path, start, stop)
+
+
+def _as_float(x: np.ndarray) -> np.ndarray:
+    """Samples as float32 in [-1, 1): int16 is scaled by 1/32768."""
+    x = np.asarray(x)
+    if x.dtype == np.int16:
+        return x.astype(np.float32) / np.float32(32768.0)
+    return x.astype(np.float32, copy=False)
+
+
+def _mono(block: np.ndarray, channel: int | None) -> np.ndarray:
+    """``(k,)`` float32 from a ``(k,)`` or ``(k, c)`` block: one channel or the mean."""
+    x = _as_float(block)
+    if x.ndim == 1:
+        return x
+    if channel is None:
+        return x.mean(axis=1, dtype=np.float32)
+    return np.ascontiguousarray(x[:, min(channel, x.shape[1] - 1)])
+
+
+# --------------------------------------------------------------------------- streaming
+
+
+class _StreamFIR:
+    """Linear-phase FIR ``h`` (centred, so no delay) and decimation by ``q``, block-wise.
+
+    Output ``m`` is ``sum_k h[k] x[m q + c - k]`` with ``c`` the centre tap, for every
+    ``m * q`` inside the input; the input before sample 0 and after the end is zero.
+    """
+
+    def __init__(self, h: np.ndarray, q: int = 1) -> None:
+        self.q = q
+        self.h = h.astype(np.float32)
+        self.c = (self.h.shape[0] - 1) // 2
+        self.tail = np.zeros(self.h.shape[0] - 1, np.float32)
+        self.pos = 0  # absolute index of the next input sample
+        self.n_in = 0
+        self.m_next = 0  # next output index
+
+    def feed(self, x: np.ndarray, *, flush: bool = False) -> np.ndarray:
+        """Filter the next block; returns the outputs that became computable."""
+        u = np.concatenate([self.tail, x.astype(np.float32, copy=False)])
+        self.tail = u[u.shape[0] - (self.h.shape[0] - 1) :]
+        if not flush:
+            self.n_in += x.shape[0]
+        conv = signal.oaconvolve(u, self.h, mode="valid")  # conv[v] = (h*x)[pos + v]
+        self.pos += x.shape[0]
+        m_stop = -(-self.n_in // self.q)  # outputs m with m q < n_in
+        # available: m q + c < pos
+        m_avail = min(m_stop, max(0, -(-(self.pos - self.c) // self.q)))
+        if m_avail <= self.m_next:
+            return np.zeros(0, np.float32)
+        v0 = self.m_next * self.q + self.c - (self.pos - x.shape[0])
+        out = conv[v0 : v0 + (m_avail - self.m_next - 1) * self.q + 1 : self.q]
+        self.m_next = m_avail
+        return out.astype(np.float32, copy=False)
+
+    def finish(self) -> np.ndarray:
+        """The outputs that needed samples past the end (zeros there)."""
+        return self.feed(np.zeros(self.c + self.q, np.float32), flush=True)
+
+
+class _Envelope:
+    """Band-passed, squared, low-passed and decimated speech energy, block by block.
+
+    The coarse pass correlates these envelopes rather than waveforms: an envelope does not
+    care about the two microphones' colour or phase, and (low-passed at ``cutoff_hz``)
+    it stays coherent over a 20 s segment even when the lag drifts by several
+    milliseconds across it, where a waveform correlation would cancel itself.
+    """
+
+    def __init__(self, rate_hz: int, params: SyncParams) -> None:
+        lo, hi = params.band_hz
+        taps = int(4 * rate_hz / lo) | 1
+        bp = signal.firwin(taps, [lo, min(hi, 0.45 * rate_hz)], pass_zero=False, fs=rate_hz)
+        q = rate_hz // params.coarse_rate_hz
+        lp = signal.firwin(
+            8 * q + 1, params.coarse_cutoff_hz, fs=rate_hz, window=("kaiser", 8.0)
+        )
+        self.band = _StreamFIR(bp)
+        self.low = _StreamFIR(lp, q)
+        self.out: list[np.ndarray] = []
+
+    def feed(self, x: np.ndarray) -> None:
+        y = self.band.feed(x)
+        self.out.append(self.low.feed(y * y))
+
+    def finish(self) -> np.ndarray:
+        y = self.band.finish()
+        self.out.append(self.low.feed(y * y))
+        self.out.append(self.low.finish())
+        env = np.concatenate(self.out)
+        # amplitude, not energy: loud syllables should not dominate the correlation
+        return np.sqrt(np.maximum(env, 0.0))
+
+
+class _Windows:
+    """Collect full-rate windows ``[k*hop, k*hop + n)`` of a stream, at most ``cap``.
+
+    When more would be needed the kept indices thin to multiples of a doubled ``step``,
+    so memory is bounded whatever the length of the stream.
+    """
+
+    def __init__(self, hop: int, n: int, cap: int) -> None:
+        self.hop, self.n, self.cap = hop, n, cap
+        self.step = 1  # window indices kept are multiples of step
+        self.done: dict[int, np.ndarray] = {}
+        self.open: dict[int, np.ndarray] = {}
+        self.next_k = 0
+
+    def feed(self, x: np.ndarray, p0: int) -> None:
+        p1 = p0 + x.shape[0]
+        while self.next_k * self.hop < p1:
+            if self.next_k % self.step == 0:
+                self.open[self.next_k] = np.zeros(self.n, np.float32)
+            self.next_k += 1
+        for k in list(self.open):
+            s = k * self.hop
+            lo, hi = max(s, p0), min(s + self.n, p1)
+            if hi > lo:
+                self.open[k][lo - s : hi - s] = x[lo - p0 : hi - p0]
+            if s + self.n <= p1:
+                self.done[k] = self.open.pop(k)
+        while len(self.done) + len(self.open) > self.cap:
+            self.step *= 2
+            for d in (self.done, self.open):
+                for k in [k for k in d if k % self.step]:
+                    del d[k]
+
+
+@dataclass(frozen=True)
+class _Video:
+    envelope: np.ndarray  # (n / q,) float32, see _Envelope
+    windows: dict[int, np.ndarray]  # window index -> (window,) float32
+    hop: int  # samples between window indices
+    step: int  # window indices kept are multiples of this
+    n_samples: int
+
+
+def _read_video(
+    video: np.ndarray | Iterable[np.ndarray], rate_hz: int, params: SyncParams
+) -> _Video:
+    env = _Envelope(rate_hz, params)
+    win = _Windows(
+        round(params.hop_s * rate_hz), round(params.window_s * rate_hz), params.max_windows
+    )
+    blocks: Iterable[np.ndarray]
+    if isinstance(video, np.ndarray):
+        blocks = (
+            video[a : a + BLOCK_FRAMES] for a in range(0, video.shape[0], BLOCK_FRAMES)
+        )
+    else:
+        blocks = video
+    pos = 0
+    for block in blocks:
+        x = _mono(block, None)
+        env.feed(x)
+        win.feed(x, pos)
+        pos += x.shape[0]
+    return _Video(env.finish(), win.done, win.hop, win.step, pos)
+
+
+def _source_envelope(source: AudioSource, rate_hz: int, params: SyncParams) -> np.ndarray:
+    env = _Envelope(rate_hz, params)
+    for block in source.iter_blocks(BLOCK_FRAMES):
+        env.feed(_mono(block, params.dat_channel))
+    return env.finish()
+
+
+# --------------------------------------------------------------------------- correlation
+
+
+def _band_weight(n_fft: int, rate_hz: float, band_hz: tuple[float, float]) -> np.ndarray:
+    """Raised-cosine band mask over the ``rfft`` bins (0 outside, 1 inside)."""
+    f = np.fft.rfftfreq(n_fft, 1.0 / rate_hz)
+    lo, hi = band_hz
+    hi = min(hi, 0.45 * rate_hz)
+    w = np.zeros(f.shape[0], np.float32)
+    edge_lo, edge_hi = 0.25 * lo, 0.1 * hi
+    inside = (f >= lo) & (f <= hi)
+    w[inside] = 1.0
+    ramp = (f > lo - edge_lo) & (f < lo)
+    w[ramp] = 0.5 - 0.5 * np.cos(np.pi * (f[ramp] - (lo - edge_lo)) / edge_lo)
+    ramp = (f > hi) & (f < hi + edge_hi)
+    w[ramp] = 0.5 + 0.5 * np.cos(np.pi * (f[ramp] - hi) / edge_hi)
+    return w
+
+
+def _gcc_phat(
+    ref_spec: np.ndarray, x: np.ndarray, n_fft: int, weight: np.ndarray, beta: float
+) -> np.ndarray:
+    """GCC-PHAT ``c[tau] = sum_n x[n] ref[n + tau]`` (circular, length ``n_fft``)."""
+    g = ref_spec * np.conj(sfft.rfft(x, n_fft))
+    mag = np.abs(g)
+    g *= weight / (mag**beta + np.float32(1e-12) * (mag.max() ** beta + 1e-30))
+    return sfft.irfft(g, n_fft)
+
+
+def _parabolic(c: np.ndarray, i: int) -> float:
+    """Sub-sample position of the peak at ``i`` of ``c`` (three-point parabola)."""
+    if i <= 0 or i >= c.shape[0] - 1:
+        return float(i)
+    a, b, d = c[i - 1], c[i], c[i + 1]
+    den = a - 2 * b + d
+    if den >= 0:
+        return float(i)
+    return float(i + 0.5 * (a - d) / den)
+
+
+@dataclass(frozen=True)
+class _Model:
+    offset: float  # measured lag t_dat - t_video at t_video = 0 (s)
+    drift: float  # dimensionless
+
+    def dat_time(self, t: float | np.ndarray) -> float | np.ndarray:
+        return self.offset + (1.0 + self.drift) * t
+
+
+@dataclass(frozen=True)
+class _WindowLag:
+    t_s: float  # video time of the window centre
+    lag_s: float  # t_dat - t_video there (nan if not measured)
+    psr: float
+    inside: bool  # the DAT span of the window lies on the tape
+    sign: int = 1  # sign of the correlation peak
+
+
+def _measure_windows(
+    video: _Video,
+    dat: AudioSource,
+    rate_hz: int,
+    model: _Model,
+    keys: Sequence[int],
+    half_width: Sequence[float],
+    params: SyncParams,
+    polarity: int,
+) -> list[_WindowLag]:
+    """GCC-PHAT lag of every kept window around ``model`` (+-``half_width[i]`` s).
+
+    ``polarity`` +1/-1 looks for a peak of that sign; 0 takes the largest magnitude
+    (before the polarity of the two recorders is known).
+    """
+    n_win = round(params.window_s * rate_hz)
+    guard = max(0.01, 2e-3)
+    ratio = 1.0 + model.drift
+    excl = max(1, round(1e-3 * rate_hz))
+    out = []
+    for key, h in zip(keys, half_width, strict=True):
+        v = video.windows[key].astype(np.float64)
+        v0 = key * video.hop  # first video sample of the window
+        t_c = (v0 + (n_win - 1) / 2) / rate_hz
+        p0 = float(model.dat_time(v0 / rate_hz)) * rate_hz  # predicted DAT sample of v0
+        pad = round((h + guard) * rate_hz) + 64
+        j0 = math.floor(p0) - pad
+        j1 = math.ceil(p0 + ratio * n_win) + pad
+        inside = j0 >= 0 and j1 <= dat.n_frames
+        lo, hi = max(j0, 0), min(j1, dat.n_frames)
+        if hi - lo < n_win // 2:
+            out.append(_WindowLag(t_c, math.nan, 0.0, False))
+            continue
+        seg = np.zeros(j1 - j0)
+        seg[lo - j0 : hi - j0] = _mono(dat.read(lo, hi), params.dat_channel)
+        if model.drift != 0.0:  # onto the video clock: seg_rs[n] = seg(n * ratio)
+            seg = soxr.resample(seg, rate_hz * ratio, rate_hz, quality="VHQ")
+        tau_pred = (p0 - j0) / ratio
+        n_fft = sfft.next_fast_len(seg.shape[0] + n_win, real=True)
+        weight = _band_weight(n_fft, rate_hz, params.band_hz)
+        taper = signal.windows.tukey(n_win, 0.1)
+        c = _gcc_phat(sfft.rfft(seg, n_fft), v * taper, n_fft, weight, params.phat_beta)
+        n_lag = seg.shape[0] - n_win + 1
+        c = c[:n_lag]
+        h_s = h * rate_hz / ratio
+        a = max(1, math.floor(tau_pred - h_s))
+        b = min(n_lag - 1, math.ceil(tau_pred + h_s) + 1)
+        if b <= a + 1:
+            out.append(_WindowLag(t_c, math.nan, 0.0, inside))
+            continue
+        i = a + int(np.argmax(np.abs(c[a:b]) if polarity == 0 else polarity * c[a:b]))
+        sign = 1 if c[i] > 0 else -1
+        c = sign * c
+        side = np.abs(c)
+        side[max(0, i - excl) : i + excl + 1] = 0.0
+        psr = float(c[i] / max(side.max(), 1e-30)) if c[i] > 0 else 0.0
+        if i in (a, b - 1):  # on the edge of the search range: not a real peak
+            psr = min(psr, 1.0)
+        tau = _parabolic(c, i)
+        centre = (n_win - 1) / 2
+        dat_t = (j0 + ratio * (centre + tau)) / rate_hz
+        out.append(_WindowLag(t_c, dat_t - t_c, psr, inside, sign))
+    return out
+
+
+@dataclass(frozen=True)
+class _Coarse:
+    times_s: np.ndarray  # video time of each confident segment's centre
+    lags_s: np.ndarray  # t_dat - t_video there
+    best: int  # index (in times_s) of the segment with the clearest match
+    psr: float  # its verification score over the runner-up's
+    drift: float  # rough drift from the segments (0 with one segment)
+    drift_uncertainty: float  # bound on |drift - true drift|
+
+
+def _refuse(msg: str, take: str, dat_name: str) -> SyncRefusedError:
+    return SyncRefusedError(msg, item=f"take {take!r} against DAT tape {dat_name!r}")
+
+
+def _ncc(
+    dspec: np.ndarray,
+    d_cum: tuple[np.ndarray, np.ndarray],
+    v: np.ndarray,
+    n_fft: int,
+    nd: int,
+) -> np.ndarray:
+    """Normalized cross-correlation of ``v`` against every full overlap with the tape.
+
+    ``out[tau]`` is the correlation coefficient of ``v`` and ``d[tau : tau + len(v)]``
+    for ``tau`` in ``[0, nd - len(v)]``.
+    """
+    ls = v.shape[0]
+    v = v.astype(np.float64) - v.mean()
+    vn = float(np.sqrt(np.sum(v * v)))
+    c = sfft.irfft(dspec * np.conj(sfft.rfft(v.astype(np.float32), n_fft)), n_fft)
+    c = c[: nd - ls + 1].astype(np.float64)
+    s1, s2 = d_cum
+    e1 = s1[ls:] - s1[:-ls]
+    e2 = s2[ls:] - s2[:-ls]
+    den = vn * np.sqrt(np.maximum(e2 - e1 * e1 / ls, 0.0))
+    ok = den > 1e-9 * max(float(den.max()), 1e-300)
+    return np.divide(c, den, out=np.zeros_like(c), where=ok)
+
+
+def _highpass_envelope(env: np.ndarray, rate_hz: int) -> np.ndarray:
+    """Remove the envelope's slow on/off pattern (< 3 Hz, zero phase).
+
+    Items and pauses alternate in much the same way everywhere on a tape; the syllables
+    and finer detail are what tell one place from another.
+    """
+    sos = signal.butter(2, 3.0, "highpass", fs=rate_hz, output="sos")
+    return signal.sosfiltfilt(sos, env.astype(np.float64)).astype(np.float32)
+
+
+def _coarse_candidates(
+    vd: np.ndarray, dd: np.ndarray, params: SyncParams, take: str, dat_name: str
+) -> list[tuple[int, list[float]]]:
+    """Per coarse segment: its start (envelope samples) and candidate lags (s).
+
+    Each segment (the loudest ``coarse_segment_s`` in each of up to ``coarse_segments``
+    equal parts of the take) is correlated (normalized, on high-passed envelopes) with
+    every position on the whole tape; the ``coarse_candidates`` best-separated peaks are
+    returned, best first, for the waveform check in :func:`_verify`.
+    """
+    rc = params.coarse_rate_hz
+    nv, nd = vd.shape[0], dd.shape[0]
+    ls = min(round(params.coarse_segment_s * rc), nv)
+    if ls < rc or nd < ls + 1:
+        raise _refuse(
+            f"too short to sync: take {nv / rc:.2f} s, tape {nd / rc:.2f} s (need at least "
+            "1 s, and a tape longer than the coarse segment)",
+            take,
+            dat_name,
+        )
+    vd = _highpass_envelope(vd, rc)
+    dd = _highpass_envelope(dd, rc)
+    n_seg = max(1, min(params.coarse_segments, nv // ls))
+    energy = np.concatenate([[0.0], np.cumsum(vd.astype(np.float64) ** 2)])
+    starts = []
+    for p in range(n_seg):
+        lo = p * (nv - ls) // n_seg
+        hi = max(lo, (p + 1) * (nv - ls) // n_seg - (1 if n_seg > 1 else 0))
+        cand = np.arange(lo, hi + 1, max(1, rc // 2))
+        e = energy[cand + ls] - energy[cand]
+        starts.append(int(cand[int(np.argmax(e))]))
+    n_fft = sfft.next_fast_len(nd + ls, real=True)
+    dspec = sfft.rfft(dd, n_fft)
+    d64 = dd.astype(np.float64)
+    d_cum = (
+        np.concatenate([[0.0], np.cumsum(d64)]),
+        np.concatenate([[0.0], np.cumsum(d64 * d64)]),
+    )
+    del d64
+    excl = round(0.1 * rc)
+    out = []
+    for s0 in starts:
+        c = _ncc(dspec, d_cum, vd[s0 : s0 + ls], n_fft, nd)
+        lags = []
+        for _ in range(params.coarse_candidates):
+            i = int(np.argmax(c))
+            if not c[i] > 0:
+                break
+            lags.append((_parabolic(c, i) - s0) / rc)  # t_dat - t_video, segment mean
+            c[max(0, i - excl) : i + excl + 1] = -np.inf
+        out.append((s0, lags))
+    return out
+
+
+def _verify(
+    video: _Video,
+    dat: AudioSource,
+    rate_hz: int,
+    params: SyncParams,
+    s0_s: float,
+    seg_s: float,
+    lags: Sequence[float],
+) -> list[float]:
+    """Score each candidate lag of a segment by waveform GCC-PHAT of its loudest windows.
+
+    The score is the median peak-to-sidelobe ratio of up to ``verify_windows`` windows
+    inside the segment, searched +-(10 ms + drift across half the segment) around the
+    candidate: about 1 where the candidate is wrong, well above where it is right.
+    """
+    n_win = round(params.window_s * rate_hz)
+    inside = [
+        k
+        for k in sorted(video.windows)
+        if k * video.hop >= s0_s * rate_hz
+        and k * video.hop + n_win <= (s0_s + seg_s) * rate_hz
+    ]
+    if not inside:
+        inside = sorted(video.windows)[:1]
+    loud = sorted(inside, key=lambda k: -float(np.dot(video.windows[k], video.windows[k])))
+    keys = sorted(loud[: params.verify_windows])
+    h = 2 * _COARSE_TOL_S + params.max_drift_ppm * 1e-6 * seg_s / 2
+    scores = []
+    for lag in lags:
+        wl = _measure_windows(
+            video, dat, rate_hz, _Model(lag, 0.0), keys, [h] * len(keys), params, 0
+        )
+        scores.append(float(np.median([w.psr if w.inside else 0.0 for w in wl])))
+    return scores
+
+
+def _coarse(
+    video: _Video,
+    dd: np.ndarray,
+    dat: AudioSource,
+    rate_hz: int,
+    params: SyncParams,
+    take: str,
+    dat_name: str,
+) -> _Coarse:
+    """Locate the take on the whole tape (see the module docstring) or refuse."""
+    rc = params.coarse_rate_hz
+    ls = min(round(params.coarse_segment_s * rc), video.envelope.shape[0])
+    t_seg, lag_seg, score, ratio = [], [], [], []
+    for s0, lags in _coarse_candidates(video.envelope, dd, params, take, dat_name):
+        sc = _verify(video, dat, rate_hz, params, s0 / rc, ls / rc, lags)
+        if not sc:
+            continue
+        order = np.argsort(sc)[::-1]
+        best, second = sc[order[0]], (sc[order[1]] if len(sc) > 1 else 1.0)
+        t_seg.append((s0 + ls / 2) / rc)
+        lag_seg.append(lags[order[0]])
+        score.append(best)
+        ratio.append(best / max(second, 1.0))
+    t_a, lags_a, score_a, ratio_a = map(np.array, (t_seg, lag_seg, score, ratio))
+    ok = (score_a >= params.min_window_psr) & (ratio_a >= params.min_coarse_psr)
+    if not ok.any():
+        best_score = float(score_a.max()) if score_a.size else 0.0
+        raise _refuse(
+            "no clear match anywhere on the tape (best candidate's window peak-to-sidelobe "
+            f"ratio {best_score:.2f}, need {params.min_window_psr} and "
+            f"{params.min_coarse_psr}x the runner-up): the tape does not seem to contain "
+            "this take",
+            take,
+            dat_name,
+        )
+    best = int(np.argmax(np.where(ok, score_a, -np.inf)))
+    maxd = params.max_drift_ppm * 1e-6
+    tol = maxd * np.abs(t_a - t_a[best]) + 4 * _COARSE_TOL_S
+    agree = np.abs(lags_a - lags_a[best]) <= tol
+    if np.any(ok & ~agree):
+        raise _refuse(
+            "ambiguous coarse match: segments of the take centred at "
+            + ", ".join(f"{t:.1f} s" for t in t_a[ok])
+            + " place it at DAT lags "
+            + ", ".join(f"{x:.3f} s" for x in lags_a[ok])
+            + ", which no plausible clock drift explains",
+            take,
+            dat_name,
+        )
+    t_ok, lag_ok = t_a[ok], lags_a[ok]
+    span = float(t_ok.max() - t_ok.min()) if t_ok.shape[0] > 1 else 0.0
+    if span >= 10.0:
+        drift = float(np.clip(np.polyfit(t_ok, lag_ok, 1)[0], -maxd, maxd))
+        unc = min(maxd, 2 * _COARSE_TOL_S / span)
+    else:
+        drift, unc = 0.0, maxd
+    best_ok = int(np.flatnonzero(ok).tolist().index(best))
+    return _Coarse(t_ok, lag_ok, best_ok, float(ratio_a[best]), drift, unc)
+
+
+@dataclass(frozen=True)
+class _Fit:
+    model: _Model
+    used: np.ndarray  # bool per window
+    offset_se: float
+    drift_se: float
+    rms: float  # s
+    n_confident: int
+
+
+def _robust_fit(
+    wl: Sequence[_WindowLag], params: SyncParams, start: _Model | None, overlap: float
+) -> _Fit | None:
+    """Theil-Sen start, then least squares on the windows within the MAD bound.
+
+    ``overlap`` (window length over effective hop, >= 1) inflates the covariance: the
+    errors of overlapping windows are correlated, so they count as fewer windows.
+    """
+    t = np.array([w.t_s for w in wl])
+    y = np.array([w.lag_s for w in wl])
+    conf = np.array([w.inside and w.psr >= params.min_window_psr for w in wl])
+    conf &= np.isfinite(y)
+    n_conf = int(conf.sum())
+    if n_conf < 2:
+        return None
+    tc, yc = t[conf], y[conf]
+    if n_conf >= 3:
+        slope, icpt, _, _ = stats.theilslopes(yc, tc)
+    elif start is not None:
+        slope, icpt = start.drift, start.offset
+    else:
+        slope, icpt = 0.0, float(np.median(yc))
+    floor = params.outlier_floor_ms * 1e-3
+    inl = np.zeros_like(conf)
+    for _ in range(10):
+        r = y - (icpt + slope * t)
+        base = conf & (np.abs(r) <= max(8 * floor, 1e-3)) if not inl.any() else inl
+        if base.sum() < 2:
+            base = conf
+        mad = 1.4826 * float(np.median(np.abs(r[base] - np.median(r[base]))))
+        thr = max(params.outlier_k * mad, floor)
+        new = conf & (np.abs(r) <= thr)
+        if new.sum() < 2:
+            break
+        slope, icpt = np.polyfit(t[new], y[new], 1)
+        if np.array_equal(new, inl):
+            break
+        inl = new
+    if inl.sum() < 2:
+        return None
+    n = int(inl.sum())
+    ti, yi = t[inl], y[inl]
+    r = yi - (icpt + slope * ti)
+    rms = float(np.sqrt(np.mean(r**2)))
+    if n > 2:
+        sigma2 = float(np.sum(r**2) / (n - 2))
+        x = np.stack([np.ones(n), ti], axis=1)
+        cov = sigma2 * np.linalg.inv(x.T @ x) * max(1.0, overlap)
+        off_se, drift_se = float(np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]))
+    else:
+        off_se = drift_se = math.inf
+    return _Fit(_Model(float(icpt), float(slope)), inl, off_se, drift_se, rms, n_conf)
+
+
+def _check_fit(
+    fit: _Fit | None, n_windows: int, params: SyncParams, take: str, dat_name: str
+) -> _Fit:
+    n_used = 0 if fit is None else int(fit.used.sum())
+    if fit is None or n_used < params.min_windows:
+        raise _refuse(
+            f"only {n_used} of {n_windows} windows give a confident lag on one line, "
+            f"need {params.min_windows} (silence, noise, or a tape that does not hold "
+            "this take)",
+            take,
+            dat_name,
+        )
+    if n_used < params.min_inlier_fraction * fit.n_confident:
+        raise _refuse(
+            f"ambiguous fit: only {n_used} of {fit.n_confident} confident windows lie on "
+            f"one clock line (need {params.min_inlier_fraction:.0%})",
+            take,
+            dat_name,
+        )
+    if fit.rms * 1e3 > params.max_residual_ms:
+        raise _refuse(
+            f"poor fit: residual RMS {fit.rms * 1e3:.3f} ms over {n_used} windows exceeds "
+            f"{params.max_residual_ms} ms",
+            take,
+            dat_name,
+        )
+    if abs(fit.model.drift) * 1e6 > params.max_drift_ppm:
+        raise _refuse(
+            f"implausible clock drift {fit.model.drift * 1e6:.1f} ppm "
+            f"(bound {params.max_drift_ppm} ppm)",
+            take,
+            dat_name,
+        )
+    return fit
+
+
+def estimate_sync(
+    video_audio: np.ndarray | Iterable[np.ndarray],
+    dat: np.ndarray | str | os.PathLike[str] | AudioSource,
+    rate_hz: int = 48000,
+    *,
+    params: SyncParams | None = None,
+    take: str = "take",
+    dat_name: str | None = None,
+) -> SyncResult:
+    """Estimate the DAT tape's offset and drift against one take's video clock.
+
+    Parameters
+    ----------
+    video_audio
+        The take's DV audio, sample 0 at its first frame: an ``(n,)`` or ``(n, 2)``
+        array (int16 or float), or an iterable of such blocks (streamed once, e.g.
+        :func:`corpus_tools.io.dv.iter_dv_audio`). Channels are averaged.
+    dat
+        The whole tape: an ``(m,)``/``(m, 2)`` array (a memmap is fine), a WAV path
+        (probed as a DAT capture: 48 kHz, 16-bit, 2 channels), or an :class:`AudioSource`.
+    rate_hz
+        Nominal sample rate of both (Hz).
+    params
+        Tuning and refusal bounds (:class:`SyncParams`).
+    take, dat_name
+        Names used in the result and in refusal messages (default tape name: the file
+        stem, or ``"dat"``).
+
+    Returns
+    -------
+    SyncResult
+
+    Raises
+    ------
+    SyncRefusedError
+        (a :class:`CorpusError`) when the tape does not contain the take, the match is
+        ambiguous, or the fit is poor; the message names take and tape.
+    """
+    params = params or SyncParams()
+    if rate_hz % params.coarse_rate_hz:
+        raise ValueError(f"coarse_rate_hz {params.coarse_rate_hz} must divide {rate_hz}")
+    if isinstance(dat, str | os.PathLike):
+        dat_name = dat_name or Path(dat).stem
+        source: AudioSource = WavAudio.open(dat)
+    elif isinstance(dat, np.ndarray):
+        source = ArrayAudio(dat)
+    else:
+        source = dat
+    dat_name = dat_name or "dat"
+    video = _read_video(video_audio, rate_hz, params)
+    if not video.windows:
+        raise _refuse(
+            f"take too short for one {params.window_s} s window "
+            f"({video.n_samples / rate_hz:.2f} s)",
+            take,
+            dat_name,
+        )
+    dd = _source_envelope(source, rate_hz, params)
+    coarse = _coarse(video, dd, source, rate_hz, params, take, dat_name)
+    del dd
+
+    # Pass 1: around the coarse line, wide enough for the coarse uncertainty.
+    i_best = coarse.best
+    t_ref = float(coarse.times_s[i_best])
+    lag_ref = float(coarse.lags_s[i_best])
+    start = _Model(lag_ref - coarse.drift * t_ref, coarse.drift)
+    keys = sorted(video.windows)
+    n_win = round(params.window_s * rate_hz)
+    t_centres = [(k * video.hop + (n_win - 1) / 2) / rate_hz for k in keys]
+    overlap = params.window_s / (params.hop_s * video.step)
+    h1 = [
+        min(0.25, 2 * _COARSE_TOL_S + coarse.drift_uncertainty * abs(t - t_ref))
+        for t in t_centres
+    ]
+    wl = _measure_windows(video, source, rate_hz, start, keys, h1, params, 0)
+    fit = _check_fit(
+        _robust_fit(wl, params, start, overlap), len(wl), params, take, dat_name
+    )
+    polarity = 1 if sum(w.sign for w, u in zip(wl, fit.used, strict=True) if u) >= 0 else -1
+
+    # Pass 2: narrow search around the fitted line, DAT resampled at the fitted drift.
+    h2 = max(1e-3, 6.0 * fit.rms)
+    wl = _measure_windows(
+        video, source, rate_hz, fit.model, keys, [h2] * len(keys), params, polarity
+    )
+    fit = _check_fit(
+        _robust_fit(wl, params, fit.model, overlap), len(wl), params, take, dat_name
+    )
+
+    model = fit.model
+    duration = video.n_samples / rate_hz
+    dat_duration = source.n_frames / rate_hz
+    before = -model.offset
+    after = float(model.dat_time(duration)) - dat_duration
+    if max(before, after) > params.max_outside_s:
+        where = (
+            f"starts {before:.3f} s before the tape"
+            if before > params.max_outside_s
+            else f"ends {after:.3f} s after the tape ends"
+        )
+        raise _refuse(
+            f"the take {where} (offset {model.offset:.3f} s, take {duration:.1f} s, "
+            f"tape {dat_duration:.1f} s): the tape does not contain the whole take",
+            take,
+            dat_name,
+        )
+    used = fit.used
+    psr = np.array([w.psr for w in wl])
+    ratio = 1.0 + model.drift
+    return SyncResult(
+        take=take,
+        dat=dat_name,
+        offset_s=model.offset + ratio * params.acoustic_delay_s,
+        drift_ppm=model.drift * 1e6,
+        offset_se_s=fit.offset_se,
+        drift_se_ppm=fit.drift_se * 1e6,
+        residual_rms_ms=fit.rms * 1e3,
+        windows_used=int(used.sum()),
+        windows_rejected=len(wl) - int(used.sum()),
+        confidence=float(np.median(psr[used])),
+        coarse_psr=coarse.psr,
+        coarse_lag_s=float(start.offset),
+        window_times_s=tuple(float(w.t_s) for w in wl),
+        window_lags_s=tuple(float(w.lag_s) for w in wl),
+        window_psr=tuple(float(p) for p in psr),
+        window_used=tuple(bool(u) for u in used),
+        video_duration_s=duration,
+        dat_duration_s=dat_duration,
+        acoustic_delay_s=params.acoustic_delay_s,
+        polarity=polarity,
+    )
+
+
+def fit_tape_drift(
+    results: Sequence[SyncResult], params: SyncParams | None = None
+) -> tuple[SyncResult, ...]:
+    """Refit takes of one DAT tape with one shared drift and an offset per take.
+
+    Takes recorded on one tape share its clock, so their window lags constrain one drift;
+    a short take (whose own drift is poorly determined) then gets its offset at the end
+    of the take as accurately as the long ones. Uses each take's windows that its own fit
+    used; residuals, standard errors and the end-point model are recomputed.
+
+    Raises
+    ------
+    ValueError
+        When the results are not all of one tape (a programming error).
+    SyncRefusedError
+        When the joint residual RMS of a take exceeds ``params.max_residual_ms``
+        (the takes disagree on the tape's clock).
+    """
+    params = params or SyncParams()
+    if not results:
+        return ()
+    tapes = {r.dat for r in results}
+    if len(tapes) != 1:
+        raise ValueError(f"fit_tape_drift needs takes of one tape, got {sorted(tapes)}")
+    n_take = len(results)
+    rows_t, rows_y, rows_k = [], [], []
+    for k, r in enumerate(results):
+        for t, y, u in zip(r.window_times_s, r.window_lags_s, r.window_used, strict=True):
+            if u:
+                rows_t.append(t)
+                rows_y.append(y)
+                rows_k.append(k)
+    t = np.array(rows_t)
+    y = np.array(rows_y)
+    kk = np.array(rows_k)
+    x = np.zeros((t.shape[0], n_take + 1))
+    x[np.arange(t.shape[0]), kk] = 1.0
+    x[:, n_take] = t
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    resid = y - x @ coef
+    dof = max(1, t.shape[0] - n_take - 1)
+    sigma2 = float(np.sum(resid**2) / dof)
+    inflate = max(1.0, params.window_s / params.hop_s)
+    cov = sigma2 * np.linalg.inv(x.T @ x) * inflate
+    drift = float(coef[n_take])
+    out = []
+    for k, r in enumerate(results):
+        rk = resid[kk == k]
+        rms_ms = float(np.sqrt(np.mean(rk**2))) * 1e3 if rk.shape[0] else math.nan
+        if rms_ms > params.max_residual_ms:
+            raise _refuse(
+                f"joint tape fit: residual RMS {rms_ms:.3f} ms exceeds "
+                f"{params.max_residual_ms} ms; the takes disagree on the tape's clock",
+                r.take,
+                r.dat,
+            )
+        offset = float(coef[k]) + (1.0 + drift) * r.acoustic_delay_s
+        out.append(
+            replace(
+                r,
+                offset_s=offset,
+                drift_ppm=drift * 1e6,
+                offset_se_s=float(np.sqrt(cov[k, k])),
+                drift_se_ppm=float(np.sqrt(cov[n_take, n_take])) * 1e6,
+                residual_rms_ms=rms_ms,
+            )
+        )
+    return tuple(out)
