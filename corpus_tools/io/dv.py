@@ -24,6 +24,7 @@ of ``audio_samples_for_frames(n_frames)``).
 
 from __future__ import annotations
 
+import functools
 import os
 import subprocess
 import tempfile
@@ -186,7 +187,7 @@ def probe_dv(path: str | os.PathLike[str]) -> DvInfo:
     dif = open_dif(path)
     packs, found = dv_dif.timecode_packs(dif)
     tc = dv_dif.decode_timecodes(packs, found, path=dif.path)
-    as_packs, as_found = dv_dif.audio_source_packs(dif)
+    as_packs, as_found = dv_dif.audio_source_packs(dif, 0, min(dif.n_frames, 30))
     rate, channels, bits = dv_dif.audio_format(as_packs, as_found)
     return DvInfo(
         path=dif.path,
@@ -217,7 +218,9 @@ def read_frame_audio_samples(path: str | os.PathLike[str]) -> np.ndarray:
     return dv_dif.audio_samples_per_frame(packs, found, path=dif.path)
 
 
-def _check_48k(dif: dv_dif.DifFile) -> np.ndarray:
+@functools.lru_cache(maxsize=8)
+def _sample_starts_cached(path: str, _identity: tuple[int, ...]) -> np.ndarray:
+    dif = open_dif(path, (0, 1))
     packs, found = dv_dif.audio_source_packs(dif)
     rate, channels, bits = dv_dif.audio_format(packs, found)
     if (rate, channels, bits) != (AUDIO_RATE_HZ, AUDIO_CHANNELS, 16):
@@ -226,7 +229,23 @@ def _check_48k(dif: dv_dif.DifFile) -> np.ndarray:
             "stereo 16-bit",
             path=dif.path,
         )
-    return dv_dif.audio_samples_per_frame(packs, found, path=dif.path)
+    counts = dv_dif.audio_samples_per_frame(packs, found, path=dif.path)
+    starts = np.concatenate([[0], np.cumsum(counts)])
+    starts.setflags(write=False)
+    return starts
+
+
+def _sample_starts(path: str) -> np.ndarray:
+    """Decoded-sample index of the start of every frame, (n_frames + 1,) int64.
+
+    From each frame's AAUX count (one page per frame), cached per file identity (inode,
+    size, mtime) so that many clips of one long take read the counts once. Refuses audio
+    other than 48 kHz stereo 16-bit.
+    """
+    st = os.stat(path)
+    return _sample_starts_cached(
+        os.path.realpath(path), (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+    )
 
 
 def _decode_cmd(path: str, byte_start: int, byte_end: int) -> list[str]:
@@ -286,13 +305,13 @@ def read_dv_audio(
     CorpusError
         Not NTSC DV, audio not 48 kHz stereo 16-bit, or a frame range outside the file.
     """
-    dif = open_dif(path)
+    dif = open_dif(path, (0, 1))
     total = dif.n_frames
     if n_frames is None:
         n_frames = total - start_frame
     _check_range(dif.path, total, start_frame, n_frames)
-    counts = _check_48k(dif)
-    starts = np.concatenate([[0], np.cumsum(counts)])  # decoded-sample index of frame k
+    open_dif(path, (start_frame, start_frame + n_frames))  # check the frames we decode
+    starts = _sample_starts(dif.path)  # decoded-sample index of frame k
     want0 = audio_samples_for_frames(start_frame)
     want_n = audio_samples_for_frames(n_frames)
     want1 = want0 + want_n
@@ -328,8 +347,7 @@ def iter_dv_audio(path: str | os.PathLike[str], block_samples: int) -> Iterator[
     if block_samples <= 0:
         raise ValueError(f"block_samples must be positive, got {block_samples}")
     dif = open_dif(path)
-    counts = _check_48k(dif)
-    decoded = int(counts.sum())
+    decoded = int(_sample_starts(dif.path)[-1])
     wanted = audio_samples_for_frames(dif.n_frames)
     cmd = _decode_cmd(dif.path, 0, dif.n_frames * DV_FRAME_BYTES)
     block_bytes = block_samples * _BYTES_PER_SAMPLE
@@ -414,8 +432,9 @@ def cut_dv(
     CorpusError
         ``src`` is not NTSC DV, or the range is empty or outside the file.
     """
-    dif = open_dif(src)
+    dif = open_dif(src, (0, 1))
     _check_range(dif.path, dif.n_frames, first_frame, n_frames)
+    open_dif(src, (first_frame, first_frame + n_frames))  # the frames copied are DV
     remaining = n_frames * DV_FRAME_BYTES
     with open(dif.path, "rb") as fin, atomic_path(dst) as tmp, open(tmp, "wb") as fout:
         fin.seek(first_frame * DV_FRAME_BYTES)
@@ -615,20 +634,27 @@ def set_frame_timecodes(path: str | os.PathLike[str], timeline_frames: np.ndarra
     frames = np.asarray(timeline_frames, dtype=np.int64)
     if frames.shape != (dif.n_frames,):
         raise ValueError(f"need {dif.n_frames} timecodes, got {frames.shape}")
-    offsets = dv_dif.subcode_pack_offsets_all_sequences()
-    with open(dif.path, "r+b") as fh:
-        data = np.memmap(fh, dtype=np.uint8, mode="r+").reshape(
-            dif.n_frames, DV_FRAME_BYTES
-        )
-        types = data[:, offsets]
-        packs = np.frombuffer(
-            b"".join(encode_timecode_pack(int(f)) for f in frames), dtype=np.uint8
-        ).reshape(-1, 5)
-        rows, cols = np.nonzero(types == dv_dif.PACK_TIMECODE)
-        pos = offsets[cols][:, None] + np.arange(5)
-        data[rows[:, None], pos] = packs[rows]
-        data.flush()
-        del data
+    fd = os.open(dif.path, os.O_RDWR)
+    try:
+        # One sequence's subcode blocks 1-2 at a time: 160 bytes, read then written back.
+        span = 2 * dv_dif.DIF_BLOCK_BYTES
+        local = dv_dif.subcode_pack_offsets_all_sequences()[:12] - dv_dif.DIF_BLOCK_BYTES
+        for k, tc in enumerate(frames):
+            pack = encode_timecode_pack(int(tc))
+            for seq in range(dv_dif.NTSC_SEQUENCES):
+                at = (
+                    k * DV_FRAME_BYTES
+                    + seq * dv_dif.SEQUENCE_BYTES
+                    + dv_dif.DIF_BLOCK_BYTES
+                )
+                block = bytearray(os.pread(fd, span, at))
+                hits = [int(o) for o in local if block[o] == dv_dif.PACK_TIMECODE]
+                for o in hits:
+                    block[o : o + 5] = pack
+                if hits:
+                    os.pwrite(fd, bytes(block), at)
+    finally:
+        os.close(fd)
 
 
 def extract_dv_from_avi(src: str | os.PathLike[str], dst: str | os.PathLike[str]) -> None:

@@ -3,7 +3,10 @@
 Why read the bytes ourselves: ffmpeg reports only the first frame's timecode, and a
 remux (``-c copy -f dv``) rewrites every frame's timecode, so per-frame timecode, the
 recording date and the audio sample count of each frame are read straight from the DIF
-blocks, vectorised with numpy over a memory map (one page touched per frame).
+blocks: a few hundred bytes per frame by ``pread`` (one page per frame, read-ahead off),
+decoded vectorised with numpy. Not a memory map: on current kernels a mapped page-cache
+folio counts whole towards the reader's RSS, so a probe of a 10 GB take would look like a
+10 GB job.
 
 Layout of one NTSC frame (120,000 bytes): 10 DIF sequences of 150 blocks of 80 bytes.
 Each block starts with a 3-byte ID (section type in the top 3 bits of byte 0: 0 header,
@@ -25,7 +28,6 @@ other bits are flags (colour frame, bi-phase, binary group flags) and are ignore
 
 from __future__ import annotations
 
-import mmap
 import os
 from dataclasses import dataclass
 
@@ -70,13 +72,63 @@ _AUDIO_RATE_HZ = {0: 48000, 1: 44100, 2: 32000}
 _AUDIO_MIN_SAMPLES_525 = {0: 1580, 1: 1452, 2: 1053}
 
 
+HEAD_BYTES = 3 * DIF_BLOCK_BYTES
+"""Bytes read from the start of every frame: header block and subcode blocks 1-2."""
+
+_AS_PACK_OFFSET = (6 + 16 * 3) * DIF_BLOCK_BYTES + 3
+"""Where the AAUX source pack usually sits: audio block 3 of sequence 0 (IEC 61834-4
+puts it in block 3 of even and block 0 of odd sequences; ffmpeg reads it here too)."""
+
+
 @dataclass(frozen=True)
 class DifFile:
-    """A validated NTSC DV file mapped read-only: ``frames`` is (n_frames, 120000) uint8."""
+    """A validated NTSC DV file.
+
+    Attributes
+    ----------
+    path
+        The file.
+    n_frames
+        Whole 120,000-byte frames.
+    first
+        Index of the first frame whose head was read and checked (0 unless
+        :func:`open_dif` was given a range).
+    head
+        (n, 240) uint8: the header and subcode blocks 1-2 of sequence 0 of frames
+        ``first .. first + n - 1`` (bytes ``[k * 120000, k * 120000 + 240)``).
+    """
 
     path: str
-    frames: np.ndarray
     n_frames: int
+    first: int
+    head: np.ndarray
+
+
+def read_frame_bytes(
+    path: str, frames: np.ndarray | range, start: int, length: int
+) -> np.ndarray:
+    """Bytes ``[start, start + length)`` of each listed frame: (len(frames), length) uint8.
+
+    One ``pread`` per frame with read-ahead disabled, so a cold file costs one disk page
+    per frame, not the whole file.
+    """
+    out = np.empty((len(frames), length), dtype=np.uint8)
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        if hasattr(os, "posix_fadvise"):
+            os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_RANDOM)
+        for row, k in enumerate(frames):
+            got = os.preadv(fd, [out[row]], int(k) * DV_FRAME_BYTES + start)
+            if got != length:
+                raise CorpusError(f"file shrank while reading frame {k}", path=path)
+    finally:
+        os.close(fd)
+    return out
+
+
+def read_frame(path: str, k: int) -> np.ndarray:
+    """All 120,000 bytes of frame ``k``, uint8."""
+    return read_frame_bytes(path, [k], 0, DV_FRAME_BYTES)[0]
 
 
 def _raise_not_dv(path: str, head: bytes) -> None:
@@ -101,13 +153,17 @@ def _is_header_id(b0: np.ndarray, b1: np.ndarray, b2: np.ndarray) -> np.ndarray:
     return ((b0 >> 5) == 0) & ((b1 >> 4) == 0) & ((b1 & 0x07) == 0x07) & (b2 == 0)
 
 
-def open_dif(path: str | os.PathLike[str]) -> DifFile:
-    """Map an NTSC DV file read-only and check its frame structure.
+def open_dif(
+    path: str | os.PathLike[str], frames: tuple[int, int] | None = None
+) -> DifFile:
+    """Open an NTSC DV file, read its frames' header and subcode, check the structure.
 
-    Every frame must start with a DIF header block of sequence 0 with the 525/60 flag and
-    be followed by subcode blocks, and the size must be a whole number of 120,000-byte
-    frames. Refusals are :class:`CorpusError` with the path and the reason (not DV, AVI,
-    WAV, PAL, cut mid-frame, wrong frame size).
+    The size must be a whole number of 120,000-byte frames and every checked frame must
+    start with a DIF header block of sequence 0 with the 525/60 flag, followed by a
+    subcode block. All frames are checked unless ``frames = (first, stop)`` limits the
+    check (and ``head``) to frame 0 and frames ``[first, stop)``, which keeps a cut from
+    a long take cheap. Refusals are :class:`CorpusError` with the path and the reason
+    (not DV, AVI, WAV, PAL, cut mid-frame, wrong frame size).
     """
     path = os.fspath(path)
     try:
@@ -148,16 +204,15 @@ def open_dif(path: str | os.PathLike[str]) -> DifFile:
             f"({n_frames} whole {DV_FRAME_BYTES:,}-byte frames)",
             path=path,
         )
-    with open(path, "rb") as fh:
-        mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
-    # Random access: we touch a few hundred bytes per 120 kB frame; no read-ahead.
-    if hasattr(mmap, "MADV_RANDOM"):
-        mm.madvise(mmap.MADV_RANDOM)
-    frames = np.frombuffer(mm, dtype=np.uint8).reshape(n_frames, DV_FRAME_BYTES)
-    starts = frames[:, :4]
+    first, stop = (0, n_frames) if frames is None else frames
+    first, stop = max(int(first), 0), min(int(stop), n_frames)
+    stop = max(stop, first)
+    head_all = read_frame_bytes(path, range(first, stop), 0, HEAD_BYTES)
+    starts = head_all[:, :4]
     ok = _is_header_id(starts[:, 0], starts[:, 1], starts[:, 2])
+    ok &= (head_all[:, DIF_BLOCK_BYTES] >> 5) == 1  # block 1 is subcode
     if not ok.all():
-        k = int(np.flatnonzero(~ok)[0])
+        k = first + int(np.flatnonzero(~ok)[0])
         raise CorpusError(
             f"wrong frame size: no DIF header at frame {k} (byte {k * DV_FRAME_BYTES:,}); "
             f"expected one every {DV_FRAME_BYTES:,} bytes (NTSC DV25)",
@@ -165,7 +220,7 @@ def open_dif(path: str | os.PathLike[str]) -> DifFile:
         )
     pal = (starts[:, 3] & 0x80) != 0
     if pal.any():
-        k = int(np.flatnonzero(pal)[0])
+        k = first + int(np.flatnonzero(pal)[0])
         raise CorpusError(
             f"frame {k} is PAL DV, expected NTSC (625/50 flag set in its header)", path=path
         )
@@ -173,7 +228,7 @@ def open_dif(path: str | os.PathLike[str]) -> DifFile:
         raise CorpusError(
             "50 Mbit/s DV (two channels per frame), expected 25 Mbit/s NTSC DV", path=path
         )
-    return DifFile(path=path, frames=frames, n_frames=n_frames)
+    return DifFile(path=path, n_frames=n_frames, first=first, head=head_all)
 
 
 def _bcd(byte: np.ndarray, tens_mask: int) -> tuple[np.ndarray, np.ndarray]:
@@ -188,26 +243,22 @@ def timecode_packs(dif: DifFile) -> tuple[np.ndarray, np.ndarray]:
 
     The first pack of type 0x13 among the 12 subcode sync blocks of sequence 0 is taken;
     frames without one there are searched in all ten sequences (cameras place the
-    timecode in varying sync blocks).
+    timecode in varying sync blocks). Rows are the frames of ``dif.head``.
     """
-    frames = dif.frames
-    window = frames[:, DIF_BLOCK_BYTES : 3 * DIF_BLOCK_BYTES]  # blocks 1-2 of sequence 0
+    window = dif.head[:, DIF_BLOCK_BYTES:HEAD_BYTES]  # blocks 1-2 of sequence 0
     offs = _SUBCODE_PACK_OFFSETS - DIF_BLOCK_BYTES
-    types = window[:, offs]
-    is_tc = types == PACK_TIMECODE
+    is_tc = window[:, offs] == PACK_TIMECODE
     found = is_tc.any(axis=1)
-    first = is_tc.argmax(axis=1)
-    start = offs[first]
-    packs = window[np.arange(dif.n_frames)[:, None], start[:, None] + np.arange(5)]
+    start = offs[is_tc.argmax(axis=1)]
+    packs = window[np.arange(len(window))[:, None], start[:, None] + np.arange(5)]
+    all_offs = subcode_pack_offsets_all_sequences()
     for k in np.flatnonzero(~found):
-        for seq in range(1, NTSC_SEQUENCES):
-            base = seq * SEQUENCE_BYTES + _SUBCODE_PACK_OFFSETS
-            hit = np.flatnonzero(frames[k, base] == PACK_TIMECODE)
-            if hit.size:
-                o = int(base[hit[0]])
-                packs[k] = frames[k, o : o + 5]
-                found[k] = True
-                break
+        frame = read_frame(dif.path, dif.first + int(k))
+        hit = np.flatnonzero(frame[all_offs] == PACK_TIMECODE)
+        if hit.size:
+            o = int(all_offs[hit[0]])
+            packs[k] = frame[o : o + 5]
+            found[k] = True
     return packs, found
 
 
@@ -281,13 +332,27 @@ def encode_timecode_pack(frame: int) -> bytes:
     )
 
 
-def audio_source_packs(dif: DifFile) -> tuple[np.ndarray, np.ndarray]:
-    """The AAUX source pack (0x50) of every frame: (packs (n, 5) uint8, found (n,) bool)."""
-    packs_all = dif.frames[:, _AAUX_PACK_OFFSETS[:, None] + np.arange(5)]  # (n, 9, 5)
-    is_as = packs_all[:, :, 0] == PACK_AUDIO_SOURCE
-    found = is_as.any(axis=1)
-    first = is_as.argmax(axis=1)
-    return packs_all[np.arange(dif.n_frames), first], found
+def audio_source_packs(
+    dif: DifFile, start: int = 0, stop: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """AAUX source pack (0x50) of frames ``[start, stop)``: (packs (n, 5) uint8, found).
+
+    Read at its usual place (audio block 3 of sequence 0); frames without it there are
+    searched in every audio block of every sequence.
+    """
+    stop = dif.n_frames if stop is None else int(stop)
+    packs = read_frame_bytes(dif.path, range(start, stop), _AS_PACK_OFFSET, 5)
+    found = packs[:, 0] == PACK_AUDIO_SOURCE
+    seq = np.arange(NTSC_SEQUENCES, dtype=np.int64)[:, None] * SEQUENCE_BYTES
+    all_offs = (seq + _AAUX_PACK_OFFSETS[None, :]).ravel()
+    for k in np.flatnonzero(~found):
+        frame = read_frame(dif.path, start + int(k))
+        hit = np.flatnonzero(frame[all_offs] == PACK_AUDIO_SOURCE)
+        if hit.size:
+            o = int(all_offs[hit[0]])
+            packs[k] = frame[o : o + 5]
+            found[k] = True
+    return packs, found
 
 
 def audio_format(packs: np.ndarray, found: np.ndarray) -> tuple[int, int, int]:
@@ -327,8 +392,8 @@ def recording_datetime(dif: DifFile) -> str | None:
     Two-digit years below 70 are read as 20xx, others as 19xx (IEC 61834 stores only
     two digits). Unset (0xFF) fields give None.
     """
-    f0 = dif.frames[0]
-    packs = f0[_VAUX_PACK_OFFSETS[:, None] + np.arange(5)]
+    vaux = read_frame_bytes(dif.path, [0], HEAD_BYTES, 3 * DIF_BLOCK_BYTES)[0]
+    packs = vaux[(_VAUX_PACK_OFFSETS - HEAD_BYTES)[:, None] + np.arange(5)]
     date = next((p for p in packs if p[0] == PACK_REC_DATE), None)
     if date is None or (date[2:] == 0xFF).all():
         return None
