@@ -12,16 +12,14 @@ each cut ``[tc_in, tc_out)`` of ``n`` video frames onto the three recordings:
   ``mocap_first_index = (tc_in - start_tc_frame) * 4 - start_subframe`` and
   ``n_mocap_frames = 4 * n``, all inside the trial.
 * **DAT**: through the sync model ``t_dat = offset_s + (1 + drift_ppm * 1e-6) * t_video``
-  with ``t_video = dv_first_frame * 1001 / 30000 + acoustic_delay_s``:
+  with ``t_video = dv_first_frame * 1001 / 30000`` (s from the take's first DV frame):
   ``dat_first_sample = t_dat * 48000`` (a fractional DAT sample position), and
   ``n_audio_samples = audio_samples_for_frames(n)``; the clip's span on the DAT must lie
   inside the tape.
 
-``acoustic_delay_s`` (per speaker, default 0) is how much later the camera mic hears the
-speaker than the DAT mics (about 2.9 ms per metre of extra distance). The sync aligns the
-two recordings of the same sound, so without it the clip would carry the sound as late as
-the camera mic heard it; with it the clip's sample at video time ``t`` is what the DAT mics
-heard at the timeline instant ``t``.
+The sync model is used as the sync stage reports it: its ``offset_s`` already refers to
+the picture (the per-speaker acoustic delay between the camera mic and the DAT mics is
+applied there, :mod:`corpus_tools.sync`), so nothing is added here.
 
 Every refusal names the file, the line and the item. Coverage of the inventory (items not
 cut) is reported per category; whether missing items are an error (a real session) or a
@@ -75,9 +73,8 @@ class PlannedItem:
     n_audio_samples
         ``audio_samples_for_frames(n_video_frames)`` at 48 kHz on the video clock.
     sync_offset_s, sync_drift_ppm
-        The take's sync model, as measured (before ``acoustic_delay_s``).
-    acoustic_delay_s
-        Camera-mic lag added to the video time before the sync model (s).
+        The take's sync model (DAT time of the take's first DV frame, s; DAT clock
+        drift, ppm).
     duration_s
         ``n_video_frames * 1001 / 30000``.
     """
@@ -98,7 +95,6 @@ class PlannedItem:
     n_audio_samples: int
     sync_offset_s: float
     sync_drift_ppm: float
-    acoustic_delay_s: float
     duration_s: float
 
 
@@ -121,7 +117,6 @@ class Plan:
 
     speaker: str
     pattern: str
-    acoustic_delay_s: float
     takes: tuple[tuple[Take, tuple[PlannedItem, ...]], ...]
     coverage: tuple[CoverageRow, ...]
 
@@ -133,7 +128,6 @@ class Plan:
             "pattern": self.pattern,
             "audio_rate_hz": AUDIO_RATE_HZ,
             "subframes_per_frame": SUBFRAMES_PER_FRAME,
-            "acoustic_delay_s": self.acoustic_delay_s,
             "takes": [
                 {
                     "take": take.take,
@@ -269,7 +263,6 @@ def _plan_item(
     *,
     speaker: str,
     pattern: str,
-    acoustic_delay_s: float,
     cuts_path: Path,
 ) -> PlannedItem:
     where = f"line {cut.line}, item {cut.item_id}"
@@ -279,7 +272,7 @@ def _plan_item(
     n_audio = audio_samples_for_frames(n, AUDIO_RATE_HZ)
     offset_s, drift_ppm = float(sync["offset_s"]), float(sync["drift_ppm"])
     ratio = 1.0 + drift_ppm * 1e-6
-    t_video = dv_first * FRAME_NUM / FRAME_DEN + acoustic_delay_s
+    t_video = dv_first * FRAME_NUM / FRAME_DEN
     first_sample = (offset_s + ratio * t_video) * AUDIO_RATE_HZ
     last_sample = first_sample + ratio * n_audio
     tape_n = probe["dat"]["n_samples"]
@@ -308,7 +301,6 @@ def _plan_item(
         n_audio_samples=n_audio,
         sync_offset_s=offset_s,
         sync_drift_ppm=drift_ppm,
-        acoustic_delay_s=float(acoustic_delay_s),
         duration_s=n * FRAME_NUM / FRAME_DEN,
     )
 
@@ -367,7 +359,6 @@ def make_plan(
     inventory: Mapping[str, Item],
     probes: Mapping[str, tuple[dict[str, Any], str]],
     syncs: Mapping[str, tuple[dict[str, Any], str]],
-    acoustic_delay_s: float = 0.0,
 ) -> Plan:
     """Validate the tables against each other and the probes, and map every cut.
 
@@ -383,8 +374,6 @@ def make_plan(
     probes, syncs
         take -> (document, path) (:func:`index_by_take`) of the take probes and syncs.
         Every take with a cut needs both.
-    acoustic_delay_s
-        Camera-mic lag behind the DAT mics (s), see the module docstring.
 
     Raises
     ------
@@ -426,6 +415,12 @@ def make_plan(
         _check_probe(take, probe, probe_path, raw, pattern)
         sync, sync_path = syncs[name]
         _require(sync, ("offset_s", "drift_ppm"), sync_path, "sync")
+        if "dat" in sync and Path(str(sync["dat"])).stem != Path(take.dat).stem:
+            raise CorpusError(
+                f"sync of take {name!r} is against tape {sync['dat']!r}, takes.tsv (line "
+                f"{take.line}) lists {take.dat}",
+                path=sync_path,
+            )
         items = tuple(
             _plan_item(
                 cut,
@@ -435,7 +430,6 @@ def make_plan(
                 sync,
                 speaker=speaker,
                 pattern=pattern,
-                acoustic_delay_s=acoustic_delay_s,
                 cuts_path=cuts_path,
             )
             for cut in take_cuts
@@ -444,7 +438,6 @@ def make_plan(
     return Plan(
         speaker,
         pattern,
-        float(acoustic_delay_s),
         tuple(planned),
         coverage(speaker, pattern, inventory, cuts),
     )

@@ -18,10 +18,12 @@ under ``<out-dir>`` (``data/<speaker>/<pattern>`` of the release layout), each a
     (:func:`corpus_tools.io.c3d.write_segment`): labels unprefixed, gaps kept as residual
     -1, a ``TIMECODE`` group whose start is ``tc_in`` with subframe 0.
 
-Memory: the DAT is read per clip (a seek and the clip's span plus margins); the DV is
-copied by byte ranges; the C3D trial is read once per take through ezc3d, which holds
-about 13 times the file size (a 9-minute, 137-marker take: ~150 MB file, ~2 GB in memory;
-the sample's takes are a few MB).
+Memory does not grow with the take: the DAT is read per clip (a seek, the clip's span plus
+margins); the DV is copied by byte ranges and its per-frame timecodes are read through a
+memory map; the C3D is read per clip as a window of mocap frames
+(:func:`corpus_tools.io.c3d.read_c3d` with ``frames=``, memory-mapped for Intel float
+files such as Vicon's; other C3D flavours go through ezc3d, which loads the whole trial,
+about 15 times the file size, once per clip).
 """
 
 from __future__ import annotations
@@ -137,7 +139,6 @@ def segment_take(
     tc = read_frame_timecodes(dv_path)
     for item in items:
         _check_dv_timecodes(tc, item, dv_path)
-    trial = read_c3d(c3d_path)
     records = []
     for item in items:
         paths = clip_paths(out_dir, item["item_id"])
@@ -149,12 +150,11 @@ def segment_take(
             item["n_audio_samples"],
         )
         write_clip_wav(paths["audio"], audio)
+        first, n_mocap = item["mocap_first_index"], item["n_mocap_frames"]
+        window = read_c3d(c3d_path, frames=(first, first + n_mocap))
+        # the window's own timecode must put its frame 0 at tc_in (checked by write_segment)
         write_segment(
-            trial,
-            paths["mocap"],
-            item["mocap_first_index"],
-            item["n_mocap_frames"],
-            start_tc_frame=item["tc_in_frame"],
+            window, paths["mocap"], 0, n_mocap, start_tc_frame=item["tc_in_frame"]
         )
         record = {
             "speaker": plan["speaker"],

@@ -38,13 +38,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         default="error",
         help="are inventory items without a cut an error or a warning (%(default)s)",
     )
-    parser.add_argument(
-        "--acoustic-delay-s",
-        type=float,
-        default=0.0,
-        help="how much later the camera mic hears the speaker than the DAT mics, s "
-        "(%(default)s)",
-    )
     parser.add_argument("--out", required=True, help="plan.json")
     parser.add_argument("--coverage-out", required=True, help="coverage.tsv")
     parser.set_defaults(func=run)
@@ -60,7 +53,6 @@ def run(args: argparse.Namespace) -> int:
         inventory=inventory,
         probes=index_by_take(args.probe, "probe", ("pattern", "dv", "c3d", "dat")),
         syncs=index_by_take(args.sync, "sync", ("offset_s", "drift_ppm")),
-        acoustic_delay_s=args.acoustic_delay_s,
     )
     # the coverage table is written whatever the mode: it is the report of what is missing
     write_text_atomic(args.coverage_out, coverage_tsv(plan.coverage))
