@@ -1,0 +1,131 @@
+"""``corpus-tools normalize``: remove head motion from a take's utterance clips.
+
+One call per take: every clip (a per-utterance C3D segment) is normalized into the
+speaker's reference pose (:mod:`corpus_tools.normalize`) and written as
+``<markers-dir>/<item>.parquet`` and ``<headpose-dir>/<item>.parquet`` (item = the clip's
+file stem, utterance id ``<speaker>-<pattern>-<item>``); a JSON list with one summary per
+utterance goes to ``--summary``. The ``forehead`` pattern has no markers product (its
+four markers are the references): only head pose is written. Exit status 0, or 2 on bad
+input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from corpus_tools.atomic import write_text_atomic
+from corpus_tools.errors import CorpusError
+from corpus_tools.layout import PATTERNS, read_layout
+from corpus_tools.normalize import NormalizeConfig, normalize_trial, write_products
+from corpus_tools.reference import load_reference
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``normalize`` sub-command."""
+    p = subparsers.add_parser(
+        "normalize",
+        help="markers in the head frame, neck in the neck frame, head pose (Parquet)",
+        description=(
+            "Fit the head references of every mocap frame onto the speaker's reference "
+            "pose, map the markers into the head frame (the neck into the neck frame), "
+            "fill short gaps, and write markers and headpose Parquet files per clip."
+        ),
+    )
+    p.add_argument("--layout", required=True, help="marker layout TSV")
+    p.add_argument("--pattern", required=True, choices=PATTERNS)
+    p.add_argument("--speaker", required=True)
+    p.add_argument(
+        "--reference",
+        required=True,
+        metavar="REF.json",
+        help="from `corpus-tools reference`",
+    )
+    p.add_argument(
+        "--markers-dir",
+        metavar="DIR",
+        help="output directory for markers (not used by the forehead pattern)",
+    )
+    p.add_argument("--headpose-dir", required=True, metavar="DIR")
+    p.add_argument("--summary", required=True, metavar="OUT.json")
+    p.add_argument("--method", choices=("rigid", "affine"), default="rigid")
+    p.add_argument(
+        "--max-gap-s",
+        type=float,
+        default=0.1,
+        help="longest gap filled by spline, s (default 0.1)",
+    )
+    p.add_argument(
+        "--min-singular-mm",
+        type=float,
+        default=5.0,
+        metavar="X",
+        help="conditioning bound on the centred references, mm (default 5)",
+    )
+    p.add_argument(
+        "--min-refs",
+        type=int,
+        metavar="N",
+        help="fewest visible references per frame (default 3 rigid, 4 affine)",
+    )
+    p.add_argument(
+        "--max-rms-mm",
+        type=float,
+        metavar="X",
+        help="frames fitting worse than this are invalid (default: no bound)",
+    )
+    p.add_argument(
+        "--pose-smooth-s",
+        type=float,
+        default=0.02,
+        metavar="S",
+        help="Gaussian sigma of the head pose smoothing, s (0 = off; default 0.02)",
+    )
+    p.add_argument("clips", nargs="+", metavar="CLIP.c3d")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Normalize every clip; write its products and the summary list."""
+    config = NormalizeConfig(
+        method=args.method,
+        max_gap_s=args.max_gap_s,
+        min_singular_mm=args.min_singular_mm,
+        min_refs=args.min_refs,
+        max_rms_mm=args.max_rms_mm,
+        pose_smooth_s=args.pose_smooth_s,
+    )
+    layout = read_layout(args.layout)
+    lay = layout.for_pattern(args.pattern)
+    reference = load_reference(args.reference)
+    for key, want in (("speaker", args.speaker), ("pattern", args.pattern)):
+        if getattr(reference, key) != want:
+            raise CorpusError(
+                f"reference is for {key} {getattr(reference, key)!r}, not {want!r}",
+                path=args.reference,
+            )
+    if reference.layout != layout.name:
+        raise CorpusError(
+            f"reference was built with layout {reference.layout!r}, not {layout.name!r}",
+            path=args.reference,
+        )
+    has_markers = args.pattern != "forehead"
+    if has_markers and not args.markers_dir:
+        raise CorpusError(f"--markers-dir is required for the {args.pattern} pattern")
+    items: dict[str, str] = {}
+    for clip in args.clips:
+        item = Path(clip).stem
+        if item in items:
+            raise CorpusError(f"item {item!r} given twice ({items[item]})", path=clip)
+        items[item] = clip
+    summaries = []
+    for item, clip in items.items():
+        utterance_id = f"{args.speaker}-{args.pattern}-{item}"
+        result = normalize_trial(clip, lay, reference, config, utterance_id=utterance_id)
+        markers_path = Path(args.markers_dir) / f"{item}.parquet" if has_markers else None
+        write_products(result, markers_path, Path(args.headpose_dir) / f"{item}.parquet")
+        summaries.append(result.summary.to_dict())
+    write_text_atomic(args.summary, json.dumps(summaries, indent=1, allow_nan=False) + "\n")
+    return 0

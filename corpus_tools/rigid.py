@@ -1,0 +1,466 @@
+"""Rigid (Kabsch/Umeyama) and 12-parameter affine fits, batched over mocap frames.
+
+Why this module exists
+----------------------
+Head motion is removed by fitting, in every mocap frame, the transform that carries the
+visible head reference markers onto their reference pose. A take has tens of thousands of
+frames and a session thousands of clips, so every function here works on whole stacks of
+frames at once (``(n_frames, n_refs, 3)``) with numpy's batched SVD and eigen-solvers: no
+per-frame Python loop.
+
+Which references are visible changes from frame to frame; a boolean ``mask`` of shape
+``(n_frames, n_refs)`` says which ones each frame may use (NaN coordinates are never used,
+whatever the mask says).
+
+Two models:
+
+* **rigid** (default): rotation + translation, no scale (Kabsch's algorithm; Umeyama's
+  sign correction so the result is a proper rotation, never a reflection). It needs three
+  non-collinear references.
+* **affine**: the ATR 2004 paper's 12-parameter least-squares fit (linear part ``A``, 3x3,
+  and translation), solved through the SVD (pseudo-inverse) of the centred references. It
+  needs four non-coplanar references and absorbs shear, so with near-coplanar references
+  (the forehead four are exactly coplanar) or an occluded reference it degrades badly.
+
+Conditioning: the singular values of the centred visible references (mm; ``s1 >= s2 >=
+s3``) measure how well the configuration pins the transform down. The rotation about the
+weakest axis is determined to about ``noise_mm / s`` radians, so a bound on ``s2`` (rigid:
+the references must span a plane) or ``s3`` (affine: they must span space) refuses
+configurations that are nearly collinear or coplanar. Such frames are *invalid*, never
+guessed.
+
+Conventions: a transform is a pair ``(linear, translation_mm)`` with shapes ``(..., 3, 3)``
+and ``(..., 3)`` acting as ``y = linear @ x + translation``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from scipy import ndimage
+from scipy.spatial.transform import Rotation
+
+__all__ = [
+    "METHODS",
+    "MIN_REFS",
+    "REASONS",
+    "FrameFit",
+    "apply_transform",
+    "compose",
+    "fit_affine",
+    "fit_frames",
+    "fit_rigid",
+    "invert",
+    "nearest_rotation",
+    "quaternion_wxyz",
+    "reference_conditioning",
+    "smooth_transforms",
+]
+
+Method = Literal["rigid", "affine"]
+METHODS: tuple[str, ...] = ("rigid", "affine")
+
+MIN_REFS: dict[str, int] = {"rigid": 3, "affine": 4}
+"""Fewest references each method can fit at all."""
+
+REASONS: tuple[str, ...] = ("ok", "too_few_refs", "ill_conditioned", "residual_too_high")
+"""Per-frame fit status codes (index = code): why a frame is invalid."""
+
+OK, TOO_FEW, ILL_CONDITIONED, RESIDUAL_TOO_HIGH = range(4)
+
+
+def _masked(
+    points: np.ndarray, mask: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Zero-filled points, float weights and the effective boolean mask.
+
+    ``points`` (F, N, 3); ``mask`` (F, N) or None. A point with any NaN coordinate is
+    excluded whatever the mask says.
+    """
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 3 or points.shape[-1] != 3:
+        raise ValueError(
+            f"points must have shape (n_frames, n_refs, 3), got {points.shape}"
+        )
+    finite = np.isfinite(points).all(axis=-1)
+    use = finite if mask is None else finite & np.asarray(mask, dtype=bool)
+    filled = np.where(use[..., None], points, 0.0)
+    return filled, use.astype(np.float64), use
+
+
+def _broadcast_dst(dst: np.ndarray, n_frames: int) -> np.ndarray:
+    dst = np.asarray(dst, dtype=np.float64)
+    if dst.ndim == 2:
+        dst = np.broadcast_to(dst, (n_frames, *dst.shape))
+    return dst
+
+
+def _centre(
+    filled: np.ndarray, weights: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Weighted centroids (F, 3), centred points (F, N, 3, zero where unused), counts."""
+    count = weights.sum(axis=1)
+    safe = np.maximum(count, 1.0)
+    centroid = np.einsum("fn,fnk->fk", weights, filled) / safe[:, None]
+    centred = (filled - centroid[:, None, :]) * weights[..., None]
+    return centroid, centred, count
+
+
+def reference_conditioning(
+    points: np.ndarray, mask: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Count and spread of the usable references in every frame.
+
+    Parameters
+    ----------
+    points
+        ``(n_frames, n_refs, 3)`` mm; NaN = not visible.
+    mask
+        ``(n_frames, n_refs)`` bool, optional: references allowed in each frame.
+
+    Returns
+    -------
+    n_refs
+        ``(n_frames,)`` int: usable references.
+    singular_mm
+        ``(n_frames, 3)`` singular values of the centred usable references, mm,
+        descending (``s1 >= s2 >= s3``). ``s2 ~ 0``: collinear; ``s3 ~ 0``: coplanar.
+    """
+    filled, weights, _ = _masked(points, mask)
+    _, centred, count = _centre(filled, weights)
+    scatter = np.einsum("fni,fnj->fij", centred, centred)
+    eig = np.linalg.eigvalsh(scatter)  # ascending
+    singular = np.sqrt(np.clip(eig, 0.0, None))[:, ::-1]
+    return count.astype(np.int64), singular
+
+
+def fit_rigid(
+    src: np.ndarray, dst: np.ndarray, mask: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares rotation and translation carrying ``src`` onto ``dst``, per frame.
+
+    Kabsch's algorithm with Umeyama's sign correction: minimises
+    ``sum_i |R @ src_i + t - dst_i|^2`` over proper rotations (``det R = +1``); when the
+    best orthogonal matrix would be a reflection, the best rotation is returned instead.
+    No scale is fitted: the head does not change size.
+
+    Parameters
+    ----------
+    src
+        ``(n_frames, n_refs, 3)`` mm (the frame's references); NaN = not visible.
+    dst
+        ``(n_refs, 3)`` or ``(n_frames, n_refs, 3)`` mm (their reference pose).
+    mask
+        ``(n_frames, n_refs)`` bool, optional: references to use in each frame.
+
+    Returns
+    -------
+    rotation
+        ``(n_frames, 3, 3)``.
+    translation_mm
+        ``(n_frames, 3)``. Frames with fewer than 3 usable references get a
+        meaningless result; check :func:`reference_conditioning` (or use
+        :func:`fit_frames`, which does).
+    """
+    filled, weights, _ = _masked(src, mask)
+    n_frames = filled.shape[0]
+    dst_b = _broadcast_dst(dst, n_frames)
+    src_c, src_centred, _ = _centre(filled, weights)
+    dst_c, dst_centred, _ = _centre(np.where(weights[..., None] > 0, dst_b, 0.0), weights)
+    cov = np.einsum("fni,fnj->fij", src_centred, dst_centred)  # sum src_c dst_c^T
+    u, _, vt = np.linalg.svd(cov)
+    v = np.swapaxes(vt, -1, -2)
+    ut = np.swapaxes(u, -1, -2)
+    sign = np.sign(np.linalg.det(v @ ut))
+    sign[sign == 0] = 1.0
+    d = np.ones((n_frames, 3))
+    d[:, 2] = sign
+    rotation = (v * d[:, None, :]) @ ut
+    translation = dst_c - np.einsum("fij,fj->fi", rotation, src_c)
+    return rotation, translation
+
+
+def fit_affine(
+    src: np.ndarray, dst: np.ndarray, mask: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares 12-parameter affine transform carrying ``src`` onto ``dst``, per frame.
+
+    The ATR 2004 method: minimises ``sum_i |A @ src_i + b - dst_i|^2`` over all 3x3 ``A``
+    and ``b``, solved with the SVD-based pseudo-inverse of the centred references.
+
+    Parameters and returns as :func:`fit_rigid` (``linear`` is a general 3x3 matrix).
+    Frames with fewer than 4 usable or coplanar references get a minimum-norm,
+    meaningless result; check :func:`reference_conditioning`.
+    """
+    filled, weights, _ = _masked(src, mask)
+    n_frames = filled.shape[0]
+    dst_b = _broadcast_dst(dst, n_frames)
+    src_c, src_centred, _ = _centre(filled, weights)
+    dst_c, dst_centred, _ = _centre(np.where(weights[..., None] > 0, dst_b, 0.0), weights)
+    # src_centred @ A^T = dst_centred  ->  A^T = pinv(src_centred) @ dst_centred
+    linear_t = np.linalg.pinv(src_centred, rcond=1e-12) @ dst_centred
+    linear = np.swapaxes(linear_t, -1, -2)
+    translation = dst_c - np.einsum("fij,fj->fi", linear, src_c)
+    return linear, translation
+
+
+def apply_transform(
+    linear: np.ndarray, translation_mm: np.ndarray, points: np.ndarray
+) -> np.ndarray:
+    """``linear @ p + translation`` for every point of every frame.
+
+    ``linear`` (F, 3, 3) or (3, 3), ``translation_mm`` (F, 3) or (3,), ``points``
+    (F, M, 3) or (M, 3) mm; returns (F, M, 3) (NaN stays NaN).
+    """
+    return (
+        np.einsum("...ij,...mj->...mi", linear, points)
+        + np.asarray(translation_mm)[..., None, :]
+    )
+
+
+def invert(linear: np.ndarray, translation_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse transform: ``x = L^-1 @ (y - t)``. Shapes (..., 3, 3), (..., 3)."""
+    inv = np.linalg.inv(linear)
+    return inv, -np.einsum("...ij,...j->...i", inv, translation_mm)
+
+
+def compose(
+    outer: tuple[np.ndarray, np.ndarray], inner: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """``outer(inner(x))`` as one transform (broadcasting over leading axes)."""
+    lo, to = outer
+    li, ti = inner
+    return lo @ li, np.einsum("...ij,...j->...i", lo, ti) + to
+
+
+def nearest_rotation(linear: np.ndarray) -> np.ndarray:
+    """Closest proper rotation to each 3x3 matrix (polar decomposition, Frobenius norm).
+
+    Used to project smoothed rotations back onto SO(3) and to report the rotation part
+    of an affine head pose.
+    """
+    u, _, vt = np.linalg.svd(linear)
+    sign = np.sign(np.linalg.det(u @ vt))
+    sign = np.where(sign == 0, 1.0, sign)
+    d = np.ones((*linear.shape[:-2], 3))
+    d[..., 2] = sign
+    return (u * d[..., None, :]) @ vt
+
+
+def quaternion_wxyz(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternions ``(F, 4)``, ``w, x, y, z`` with ``w >= 0``, of rotations (F, 3, 3).
+
+    Non-finite rotations give NaN rows.
+    """
+    rotation = np.asarray(rotation, dtype=np.float64)
+    out = np.full((*rotation.shape[:-2], 4), np.nan)
+    ok = np.isfinite(rotation).all(axis=(-1, -2))
+    if ok.any():
+        xyzw = Rotation.from_matrix(rotation[ok]).as_quat(canonical=False)
+        wxyz = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)
+        wxyz *= np.where(wxyz[:, :1] < 0, -1.0, 1.0)
+        out[ok] = wxyz
+    return out
+
+
+def _residual_rms(
+    linear: np.ndarray,
+    translation: np.ndarray,
+    src: np.ndarray,
+    dst: np.ndarray,
+    weights: np.ndarray,
+) -> np.ndarray:
+    mapped = apply_transform(linear, translation, src)
+    sq = ((mapped - dst) ** 2).sum(axis=-1) * weights
+    count = weights.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.sqrt(sq.sum(axis=1) / count)
+
+
+@dataclass(frozen=True)
+class FrameFit:
+    """Per-frame fits of the references onto their reference pose.
+
+    Attributes
+    ----------
+    linear
+        ``(n_frames, 3, 3)``: rotation (rigid) or general matrix (affine); NaN where
+        invalid.
+    translation_mm
+        ``(n_frames, 3)`` mm; NaN where invalid. ``dst ~ linear @ src + translation``.
+    rms_mm
+        ``(n_frames,)`` RMS distance between the mapped visible references and their
+        reference pose, mm (NaN where invalid).
+    n_refs
+        ``(n_frames,)`` usable references.
+    singular_mm
+        ``(n_frames, 3)`` conditioning (see :func:`reference_conditioning`).
+    reason
+        ``(n_frames,)`` int8 codes into :data:`REASONS` (0 = valid).
+    """
+
+    linear: np.ndarray
+    translation_mm: np.ndarray
+    rms_mm: np.ndarray
+    n_refs: np.ndarray
+    singular_mm: np.ndarray
+    reason: np.ndarray
+
+    @property
+    def valid(self) -> np.ndarray:
+        """``(n_frames,)`` bool: the fit is usable."""
+        return self.reason == OK
+
+    def reason_counts(self) -> dict[str, int]:
+        """``{reason: n_frames}`` for the invalid frames, sorted by reason name."""
+        counts = np.bincount(self.reason.astype(np.int64), minlength=len(REASONS))
+        return {
+            REASONS[i]: int(counts[i])
+            for i in sorted(range(1, len(REASONS)), key=REASONS.__getitem__)
+            if counts[i]
+        }
+
+
+def fit_frames(
+    src: np.ndarray,
+    dst: np.ndarray,
+    *,
+    method: Method = "rigid",
+    mask: np.ndarray | None = None,
+    min_refs: int | None = None,
+    min_singular_mm: float = 5.0,
+    max_rms_mm: float | None = None,
+) -> FrameFit:
+    """Fit every frame, refusing the frames whose references cannot pin the head down.
+
+    Parameters
+    ----------
+    src
+        ``(n_frames, n_refs, 3)`` mm, the frame's references; NaN = occluded.
+    dst
+        ``(n_refs, 3)`` mm, the references' reference pose.
+    method
+        ``"rigid"`` or ``"affine"``.
+    mask
+        ``(n_frames, n_refs)`` bool, optional extra exclusion.
+    min_refs
+        Fewest usable references (default and lower limit: 3 rigid, 4 affine).
+    min_singular_mm
+        Bound on ``s2`` (rigid) or ``s3`` (affine) of the centred usable references, mm.
+    max_rms_mm
+        If given, a frame whose fit residual exceeds it (a swapped label, a loose
+        marker) is invalid.
+
+    Returns
+    -------
+    FrameFit
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    floor = MIN_REFS[method]
+    min_refs = floor if min_refs is None else int(min_refs)
+    if min_refs < floor:
+        raise ValueError(f"min_refs must be at least {floor} for a {method} fit")
+    filled, weights, use = _masked(src, mask)
+    n_refs, singular = reference_conditioning(filled, use)
+    axis = 1 if method == "rigid" else 2
+    reason = np.full(filled.shape[0], OK, dtype=np.int8)
+    reason[singular[:, axis] < min_singular_mm] = ILL_CONDITIONED
+    reason[n_refs < min_refs] = TOO_FEW
+    fit = fit_rigid if method == "rigid" else fit_affine
+    linear, translation = fit(filled, dst, use)
+    dst_b = _broadcast_dst(dst, filled.shape[0])
+    rms = _residual_rms(linear, translation, filled, dst_b, weights)
+    if max_rms_mm is not None:
+        reason[(reason == OK) & ~(rms <= max_rms_mm)] = RESIDUAL_TOO_HIGH
+    bad = reason != OK
+    linear[bad] = np.nan
+    translation[bad] = np.nan
+    rms[bad] = np.nan
+    return FrameFit(linear, translation, rms, n_refs, singular, reason)
+
+
+def _local_quadratic(values: np.ndarray, weights: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian-weighted local quadratic regression along axis 0.
+
+    ``values`` (F, K), ``weights`` (F,) in {0, 1}. Returns the fitted value at every
+    frame (NaN where the local system is singular: fewer than ~5 weighted frames).
+    """
+    radius = max(1, int(np.ceil(4.0 * sigma)))
+    k = np.arange(-radius, radius + 1, dtype=np.float64)
+    kernel = np.exp(-0.5 * (k / sigma) ** 2)
+    vals = np.where(weights[:, None] > 0, values, 0.0)
+
+    def corr(x: np.ndarray, power: int) -> np.ndarray:
+        # sum_k K(k) k^power x[f + k]
+        return ndimage.correlate1d(x, kernel * k**power, axis=0, mode="constant", cval=0.0)
+
+    s = [corr(weights, p) for p in range(5)]
+    b = [corr(vals * weights[:, None], p) for p in range(3)]
+    m = np.stack(
+        [np.stack([s[i + j] for j in range(3)], axis=-1) for i in range(3)], axis=-2
+    )  # (F, 3, 3)
+    rhs = np.stack(b, axis=1)  # (F, 3, K)
+    det = np.linalg.det(m)
+    scale = s[0] * s[2] * s[4]
+    ok = np.abs(det) > 1e-6 * np.maximum(scale, 1e-300)
+    out = np.full(values.shape, np.nan)
+    if ok.any():
+        coef = np.linalg.solve(m[ok], rhs[ok])
+        out[ok] = coef[:, 0, :]
+    return out
+
+
+def smooth_transforms(
+    linear: np.ndarray,
+    translation_mm: np.ndarray,
+    valid: np.ndarray,
+    sigma_frames: float,
+    *,
+    rotation: bool = True,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Smooth a pose trajectory in time (Gaussian-weighted local quadratic regression).
+
+    Why: with 0.2 mm marker noise and 8 references, a single-frame rigid fit determines
+    the head rotation only to about 0.17 degree RMS (the Cramer-Rao floor of the
+    configuration); the head is a massive body whose motion is smooth at 120 Hz, so a
+    short local fit in time removes most of that jitter without lagging the motion
+    (a local quadratic has no delay and follows constant acceleration exactly). Only
+    valid frames are used and only valid frames are returned; invalid stretches are not
+    bridged, and a frame whose neighbourhood holds too few valid frames keeps its
+    single-frame estimate.
+
+    Parameters
+    ----------
+    linear, translation_mm
+        ``(F, 3, 3)`` and ``(F, 3)``: a pose per frame (best expressed so that the
+        translation is a point near the references, e.g. head frame to lab).
+    valid
+        ``(F,)`` bool.
+    sigma_frames
+        Gaussian width in frames (0 = no smoothing).
+    rotation
+        Project the smoothed linear part back onto SO(3) (rigid poses).
+
+    Returns
+    -------
+    linear, translation_mm
+        Smoothed copies (NaN where ``valid`` is false).
+    """
+    linear = np.array(linear, dtype=np.float64)
+    translation = np.array(translation_mm, dtype=np.float64)
+    valid = np.asarray(valid, dtype=bool)
+    if sigma_frames <= 0 or not valid.any():
+        return linear, translation
+    n = linear.shape[0]
+    params = np.concatenate([linear.reshape(n, 9), translation], axis=1)
+    smooth = _local_quadratic(params, valid.astype(np.float64), float(sigma_frames))
+    keep = ~np.isfinite(smooth).all(axis=1) & valid
+    smooth[keep] = params[keep]
+    smooth[~valid] = np.nan
+    out_linear = smooth[:, :9].reshape(n, 3, 3)
+    if rotation:
+        out_linear[valid] = nearest_rotation(out_linear[valid])
+    return out_linear, smooth[:, 9:]
