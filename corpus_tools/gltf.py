@@ -1,0 +1,386 @@
+"""A face clip as binary glTF 2.0 (``.glb``): rest mesh, PCA morph targets, animation.
+
+Why this shape: a ``.glb`` plays in Blender (File > Import > glTF 2.0), in three.js-based
+browser viewers and in game engines without any plug-in, and morph targets are the one
+kind of per-vertex animation they all support. Storing every frame's vertex positions
+would be large; the vertex displacements of speech are low-rank, so a few principal
+components (numpy SVD) reproduce them within a stated error, and the file holds the
+components as morph targets and their per-frame weights as the animation.
+
+Layout of the file (one scene, one node, one mesh, one animation):
+
+- ``POSITION``: the rest mesh, metres (the template head frame in mm / 1000; glTF's +Y up
+  and +Z front match the head frame's axes, so no rotation is needed); triangle indices;
+  one double-sided material.
+- morph targets (``mesh.extras.targetNames``): ``offset`` then ``pc01``… ``pcK``, each a
+  ``POSITION`` displacement in metres. The displacement at a frame is
+  ``offset + Σ_k w_k(t)·pc_k``; ``mesh.weights`` are all 0, so a viewer that does not play
+  the animation shows the rest face.
+- the animation ``clip``: one ``weights`` channel, LINEAR interpolation, keyed at the
+  mocap frame times (seconds from the clip start) plus one final key one mocap period
+  after the last frame that holds its weights, so the animation lasts
+  ``n_frames × period``: the clip's duration, the same as its audio and video.
+  The ``offset`` weight is 1 at every key; every weight lies in [0, 1] (each component's
+  weight range is shifted and scaled into it, the shift going into ``offset``), because
+  Blender clamps shape-key values to their slider range (default [0, 1]) and its
+  importer widens that range from the first key only.
+
+The writer is deterministic: JSON with sorted keys and no timestamps, every buffer view
+4-byte aligned, little-endian float32 / uint16 / uint32 data.
+"""
+
+from __future__ import annotations
+
+import json
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+
+from corpus_tools.atomic import write_bytes_atomic
+from corpus_tools.errors import CorpusError
+
+MM_PER_M = 1000.0
+GENERATOR = "corpus-tools facemap"
+
+_FLOAT, _USHORT, _UINT = 5126, 5123, 5125
+_ARRAY_BUFFER, _ELEMENT_ARRAY_BUFFER = 34962, 34963
+
+
+@dataclass(frozen=True, eq=False)
+class MorphClip:
+    """A displacement clip as morph targets and weights, ready for :func:`glb_bytes`.
+
+    Attributes
+    ----------
+    targets_m
+        Shape (n_targets, n_vertices, 3), float32, metres: ``offset`` first, then the
+        scaled principal components.
+    weights
+        Shape (n_frames, n_targets), float32, in [0, 1]; column 0 (``offset``) is 1.
+    target_names
+        ``("offset", "pc01", …)``.
+    n_components
+        Principal components kept (n_targets - 1).
+    rms_mm, max_mm
+        Reconstruction error of the stored (float32) targets and weights against the
+        displacements they encode: RMS and maximum over frames and vertices of the
+        Euclidean error, mm.
+    """
+
+    targets_m: np.ndarray
+    weights: np.ndarray
+    target_names: tuple[str, ...]
+    n_components: int
+    rms_mm: float
+    max_mm: float
+
+    def displacements_mm(self) -> np.ndarray:
+        """What a player shows at the frame times: shape (n_frames, n_vertices, 3), mm."""
+        return reconstruct_mm(self.targets_m, self.weights)
+
+
+def reconstruct_mm(targets_m: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """Σ_k weights[:, k] · targets_m[k], in mm; shape (n_frames, n_vertices, 3)."""
+    t = np.asarray(targets_m, dtype=np.float64)
+    w = np.asarray(weights, dtype=np.float64)
+    return (w @ t.reshape(t.shape[0], -1)).reshape(w.shape[0], t.shape[1], 3) * MM_PER_M
+
+
+def pca_morph_clip(
+    displacements_mm: np.ndarray, *, max_error_mm: float = 0.1, max_components: int = 16
+) -> MorphClip:
+    """Compress a displacement clip into a few principal components.
+
+    K is the smallest number of components whose reconstruction has a maximum error
+    (over frames and vertices, Euclidean, mm) of at most ``max_error_mm``, but at least 1
+    and at most ``max_components``; when the cap is reached the error can exceed the
+    bound, and the returned ``max_mm`` says by how much.
+
+    Parameters
+    ----------
+    displacements_mm
+        Shape (n_frames, n_vertices, 3), finite, mm.
+    """
+    d = np.asarray(displacements_mm, dtype=np.float64)
+    if d.ndim != 3 or d.shape[2] != 3 or d.shape[0] < 1:
+        raise CorpusError(f"displacements must be (n_frames, n_vertices, 3), got {d.shape}")
+    if not np.isfinite(d).all():
+        raise CorpusError("displacements must be finite (fill gaps before compressing)")
+    if max_components < 1:
+        raise CorpusError(f"max_components must be at least 1, got {max_components}")
+    n_frames, n_vertices, _ = d.shape
+    x = d.reshape(n_frames, -1)
+    mean = x.mean(axis=0)
+    xc = x - mean
+    u, s, vt = _leading_svd(xc, max_components)
+    cap = s.size
+    residual = xc.copy()
+    k = cap
+    for i in range(cap):
+        residual -= np.outer(u[:, i] * s[i], vt[i])
+        err = np.sqrt((residual.reshape(n_frames, n_vertices, 3) ** 2).sum(axis=2)).max()
+        if err <= max_error_mm:
+            k = i + 1
+            break
+    a = u[:, :k] * s[:k]  # (F, K) weights in mm units
+    lo = np.minimum(a.min(axis=0), 0.0)
+    hi = np.maximum(a.max(axis=0), 0.0)
+    width = np.where(hi - lo > 0, hi - lo, 1.0)
+    offset = mean + lo @ vt[:k]
+    targets_mm = np.concatenate([offset[None, :], width[:, None] * vt[:k]])
+    targets_m = (targets_mm / MM_PER_M).reshape(k + 1, n_vertices, 3).astype(np.float32)
+    w = np.clip((a - lo) / width, 0.0, 1.0)
+    weights = np.concatenate([np.ones((n_frames, 1)), w], axis=1).astype(np.float32)
+    err = np.sqrt(((reconstruct_mm(targets_m, weights) - d) ** 2).sum(axis=2))
+    names = ("offset", *(f"pc{i + 1:02d}" for i in range(k)))
+    return MorphClip(
+        targets_m, weights, names, k, float(np.sqrt((err**2).mean())), float(err.max())
+    )
+
+
+def _leading_svd(xc: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The ``k`` leading singular triplets of ``xc`` (n, m), largest first.
+
+    Through the eigenvectors of the smaller Gram matrix (n × n or m × m), which costs a
+    fraction of a full SVD for the few components kept; the squared conditioning does
+    not matter here because only components well above the noise are kept, and the
+    reconstruction error is measured afterwards on the stored data anyway.
+    """
+    n, m = xc.shape
+    k = min(k, n, m)
+    small_side = n <= m
+    gram = xc @ xc.T if small_side else xc.T @ xc
+    size = gram.shape[0]
+    evals, evecs = scipy.linalg.eigh(gram, subset_by_index=[size - k, size - 1])
+    order = np.argsort(evals)[::-1]
+    evals, evecs = evals[order], evecs[:, order]
+    s = np.sqrt(np.maximum(evals, 0.0))
+    safe = np.where(s > 0, s, 1.0)
+    if small_side:
+        u = evecs
+        vt = (xc.T @ u / safe).T
+    else:
+        vt = evecs.T
+        u = xc @ evecs / safe
+    # deterministic signs: the largest entry of each right vector is positive
+    flip = np.sign(vt[np.arange(k), np.argmax(np.abs(vt), axis=1)])
+    flip[flip == 0] = 1.0
+    return u * flip, s, vt * flip[:, None]
+
+
+def glb_bytes(
+    rest_m: np.ndarray,
+    triangles: np.ndarray,
+    clip: MorphClip,
+    times_s: np.ndarray,
+    *,
+    period_s: float,
+    name: str = "face",
+    extras: dict[str, object] | None = None,
+) -> bytes:
+    """Assemble the ``.glb`` (see the module doc).
+
+    Parameters
+    ----------
+    rest_m
+        Shape (n_vertices, 3), metres.
+    triangles
+        Shape (n_triangles, 3), vertex indices, counter-clockwise seen from the front.
+    clip
+        From :func:`pca_morph_clip`; its frames are keyed at ``times_s``.
+    times_s
+        Shape (n_frames,), increasing, seconds from the clip start.
+    period_s
+        The mocap period; the last frame is held for one period (the final key).
+    name
+        Node, mesh and animation name prefix (the utterance id).
+    extras
+        JSON-serialisable facts stored in ``asset.extras`` (errors, source, units).
+    """
+    rest = np.ascontiguousarray(rest_m, dtype=np.float32)
+    tri = np.asarray(triangles)
+    times = np.asarray(times_s, dtype=np.float64)
+    n_frames, n_targets = clip.weights.shape
+    if times.shape != (n_frames,) or n_frames < 1:
+        raise CorpusError(f"need one time per frame ({n_frames}), got {times.shape}")
+    if n_frames > 1 and not (np.diff(times) > 0).all():
+        raise CorpusError("frame times must increase")
+    key_times = np.append(times, times[-1] + period_s).astype(np.float32)
+    if not (np.diff(key_times) > 0).all():
+        raise CorpusError("frame times are too close for float32 keys")
+    key_weights = np.vstack([clip.weights, clip.weights[-1:]]).astype(np.float32)
+
+    blob = bytearray()
+    views: list[dict] = []
+    accessors: list[dict] = []
+
+    def add(data: np.ndarray, *, kind: str, ctype: int, target: int | None, minmax: bool):
+        while len(blob) % 4:
+            blob.append(0)
+        raw = data.tobytes()
+        view = {"buffer": 0, "byteOffset": len(blob), "byteLength": len(raw)}
+        if target is not None:
+            view["target"] = target
+        blob.extend(raw)
+        views.append(view)
+        acc: dict[str, object] = {
+            "bufferView": len(views) - 1,
+            "componentType": ctype,
+            "count": int(data.shape[0]),
+            "type": kind,
+        }
+        if minmax:
+            flat = data.reshape(data.shape[0], -1)
+            acc["min"] = [float(v) for v in flat.min(axis=0)]
+            acc["max"] = [float(v) for v in flat.max(axis=0)]
+        accessors.append(acc)
+        return len(accessors) - 1
+
+    if rest.shape[0] < 65536:
+        idx = np.ascontiguousarray(tri.reshape(-1), dtype="<u2")
+        idx_type = _USHORT
+    else:
+        idx = np.ascontiguousarray(tri.reshape(-1), dtype="<u4")
+        idx_type = _UINT
+    i_idx = add(
+        idx, kind="SCALAR", ctype=idx_type, target=_ELEMENT_ARRAY_BUFFER, minmax=False
+    )
+    i_pos = add(rest, kind="VEC3", ctype=_FLOAT, target=_ARRAY_BUFFER, minmax=True)
+    i_targets = [
+        add(
+            np.ascontiguousarray(t, dtype="<f4"),
+            kind="VEC3",
+            ctype=_FLOAT,
+            target=_ARRAY_BUFFER,
+            minmax=True,
+        )
+        for t in clip.targets_m
+    ]
+    i_time = add(key_times, kind="SCALAR", ctype=_FLOAT, target=None, minmax=True)
+    i_w = add(
+        np.ascontiguousarray(key_weights.reshape(-1), dtype="<f4"),
+        kind="SCALAR",
+        ctype=_FLOAT,
+        target=None,
+        minmax=False,
+    )
+    while len(blob) % 4:
+        blob.append(0)
+
+    asset: dict[str, object] = {"version": "2.0", "generator": GENERATOR}
+    if extras:
+        asset["extras"] = extras
+    doc = {
+        "asset": asset,
+        "scene": 0,
+        "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0, "name": name}],
+        "meshes": [
+            {
+                "name": name,
+                "primitives": [
+                    {
+                        "attributes": {"POSITION": i_pos},
+                        "indices": i_idx,
+                        "material": 0,
+                        "mode": 4,
+                        "targets": [{"POSITION": i} for i in i_targets],
+                    }
+                ],
+                "weights": [0.0] * n_targets,
+                "extras": {"targetNames": list(clip.target_names)},
+            }
+        ],
+        "materials": [
+            {
+                "name": "skin",
+                "doubleSided": True,
+                "pbrMetallicRoughness": {
+                    "baseColorFactor": [0.85, 0.68, 0.58, 1.0],
+                    "metallicFactor": 0.0,
+                    "roughnessFactor": 0.7,
+                },
+            }
+        ],
+        "animations": [
+            {
+                "name": "clip",
+                "channels": [{"sampler": 0, "target": {"node": 0, "path": "weights"}}],
+                "samplers": [{"input": i_time, "output": i_w, "interpolation": "LINEAR"}],
+            }
+        ],
+        "accessors": accessors,
+        "bufferViews": views,
+        "buffers": [{"byteLength": len(blob)}],
+    }
+    text = json.dumps(doc, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    js = text.encode("utf-8")
+    js += b" " * (-len(js) % 4)
+    total = 12 + 8 + len(js) + 8 + len(blob)
+    out = bytearray(struct.pack("<4sII", b"glTF", 2, total))
+    out += struct.pack("<I4s", len(js), b"JSON") + js
+    out += struct.pack("<I4s", len(blob), b"BIN\x00") + bytes(blob)
+    return bytes(out)
+
+
+def write_glb(path: str | Path, data: bytes) -> None:
+    """Write ``.glb`` bytes atomically."""
+    write_bytes_atomic(path, data)
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedClip:
+    """What :func:`load_glb_clip` reads back (for checks and for users)."""
+
+    rest_m: np.ndarray
+    triangles: np.ndarray
+    targets_m: np.ndarray
+    target_names: tuple[str, ...]
+    key_times_s: np.ndarray
+    key_weights: np.ndarray
+    interpolation: str
+
+    @property
+    def duration_s(self) -> float:
+        """Animation length: the last key time (its accessor's max), s."""
+        return float(self.key_times_s.max())
+
+
+def load_glb_clip(path: str | Path) -> LoadedClip:
+    """Load a face ``.glb`` with pygltflib and decode its mesh, targets and animation.
+
+    Independent of the writer above (pygltflib parses the container and JSON; the
+    accessors are decoded from their declared types), so it doubles as a check.
+    """
+    import pygltflib
+
+    path = Path(path)
+    try:
+        gltf = pygltflib.GLTF2().load_binary(str(path))
+    except Exception as exc:  # pygltflib raises a variety of errors for bad files
+        raise CorpusError(f"cannot load as glTF binary ({exc})", path=path) from None
+    blob = gltf.binary_blob()
+
+    def read(index: int) -> np.ndarray:
+        acc = gltf.accessors[index]
+        view = gltf.bufferViews[acc.bufferView]
+        dtype = {_FLOAT: "<f4", _USHORT: "<u2", _UINT: "<u4", 5121: "u1"}[acc.componentType]
+        width = {"SCALAR": 1, "VEC2": 2, "VEC3": 3, "VEC4": 4}[acc.type]
+        start = (view.byteOffset or 0) + (acc.byteOffset or 0)
+        arr = np.frombuffer(blob, dtype=dtype, count=acc.count * width, offset=start)
+        return arr.reshape(acc.count, width) if width > 1 else arr
+
+    prim = gltf.meshes[0].primitives[0]
+    rest = read(prim.attributes.POSITION)
+    tri = read(prim.indices).reshape(-1, 3).astype(np.int64)
+    targets = np.stack(
+        [read(t["POSITION"] if isinstance(t, dict) else t.POSITION) for t in prim.targets]
+    )
+    names = tuple((gltf.meshes[0].extras or {}).get("targetNames", ()))
+    sampler = gltf.animations[0].samplers[gltf.animations[0].channels[0].sampler]
+    times = read(sampler.input)
+    weights = read(sampler.output).reshape(times.size, -1)
+    return LoadedClip(rest, tri, targets, names, times, weights, sampler.interpolation)
