@@ -373,14 +373,19 @@ def load_glb_clip(path: str | Path) -> LoadedClip:
         arr = np.frombuffer(blob, dtype=dtype, count=acc.count * width, offset=start)
         return arr.reshape(acc.count, width) if width > 1 else arr
 
-    prim = gltf.meshes[0].primitives[0]
-    rest = read(prim.attributes.POSITION)
-    tri = read(prim.indices).reshape(-1, 3).astype(np.int64)
-    targets = np.stack(
-        [read(t["POSITION"] if isinstance(t, dict) else t.POSITION) for t in prim.targets]
-    )
-    names = tuple((gltf.meshes[0].extras or {}).get("targetNames", ()))
-    sampler = gltf.animations[0].samplers[gltf.animations[0].channels[0].sampler]
-    times = read(sampler.input)
-    weights = read(sampler.output).reshape(times.size, -1)
+    try:
+        prim = gltf.meshes[0].primitives[0]
+        rest = read(prim.attributes.POSITION)
+        tri = read(prim.indices).reshape(-1, 3).astype(np.int64)
+        targets = np.stack([read(t["POSITION"]) for t in prim.targets])
+        names = tuple((gltf.meshes[0].extras or {}).get("targetNames", ()))
+        animation = gltf.animations[0]
+        sampler = animation.samplers[animation.channels[0].sampler]
+        times = read(sampler.input)
+        weights = read(sampler.output).reshape(times.size, -1)
+    except (IndexError, KeyError, TypeError, ValueError, AttributeError) as exc:
+        raise CorpusError(
+            f"not a face clip (one mesh with morph targets and a weights animation): {exc}",
+            path=path,
+        ) from None
     return LoadedClip(rest, tri, targets, names, times, weights, sampler.interpolation)
