@@ -58,10 +58,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import scipy.sparse as sp
 
+from corpus_tools import reference
 from corpus_tools.atomic import atomic_path
 from corpus_tools.errors import CorpusError
 from corpus_tools.facemesh import FaceMesh, Placement, boundary_edges
 from corpus_tools.layout import Layout
+from corpus_tools.tables_io import read_tsv
 
 N_NEIGHBOURS = 3
 MAX_DISTANCE_MM = 35.0
@@ -419,15 +421,22 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
     return MarkerFrames(str(uniq[0]), frames.astype(np.int32), times, tuple(names), pos)
 
 
-def read_rest_positions(path: str | Path) -> dict[str, np.ndarray]:
+def read_rest_positions(
+    path: str | Path, pattern: str | None = None
+) -> dict[str, np.ndarray]:
     """Rest (neutral-face) marker positions, mm, head frame, from a file.
 
-    Accepted forms: a JSON object mapping marker → ``[x, y, z]``, either at the top
-    level or under one of the keys ``rest_mm``, ``markers_mm``, ``markers``,
-    ``positions_mm``, ``reference_mm``; the same key may instead hold a list of records
-    ``{"marker"|"name": …, "x_mm"|"x": …, …}``. A Parquet or TSV table with a ``marker``
-    (or ``name``) column and ``x_mm, y_mm, z_mm`` (or ``x, y, z``) columns.
-    Non-finite positions are dropped (that marker then has no motion).
+    The normal input is the reference JSON of ``corpus-tools reference``
+    (:func:`corpus_tools.reference.load_reference`; its ``rest.markers`` are each
+    marker's median position over the reference take, head frame). If ``pattern`` is
+    given, a reference built for another pattern is refused.
+
+    Also accepted, for hand-made or synthetic data: a JSON object mapping marker →
+    ``[x, y, z]``, at the top level or under one of the keys ``rest_mm``, ``markers_mm``,
+    ``markers``, ``positions_mm``, ``reference_mm`` (which may instead hold a list of
+    records ``{"marker"|"name": …, "x_mm"|"x": …, …}``); a Parquet or TSV table with a
+    ``marker`` (or ``name``) column and ``x_mm, y_mm, z_mm`` (or ``x, y, z``).
+    Markers without a finite position are left out (they then carry no motion).
     """
     path = Path(path)
     if not path.is_file():
@@ -440,13 +449,19 @@ def read_rest_positions(path: str | Path) -> dict[str, np.ndarray]:
             raise CorpusError(f"not a readable Parquet file ({exc})", path=path) from None
         return _rest_from_records(records, path)
     if suffix in (".tsv", ".txt"):
-        from corpus_tools.tables_io import read_tsv
-
         return _rest_from_records(read_tsv(path, ()), path)
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CorpusError(f"not a JSON file ({exc})", path=path) from None
+    if isinstance(doc, dict) and doc.get("format") == reference.FORMAT:
+        ref = reference.load_reference(path)
+        if pattern is not None and ref.pattern != pattern:
+            raise CorpusError(
+                f"reference was built for pattern {ref.pattern!r}, not {pattern!r}",
+                path=path,
+            )
+        return _finite(dict(zip(ref.rest_markers, ref.rest_mm, strict=True)))
     return _rest_from_json(doc, path)
 
 

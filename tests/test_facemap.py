@@ -10,7 +10,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from corpus_tools import facemap, facemesh, gltf
+from corpus_tools import facemap, facemesh, gltf, reference
 from corpus_tools.cli import main
 from corpus_tools.errors import CorpusError
 from corpus_tools.facemesh import FaceMesh, Placement
@@ -460,6 +460,32 @@ def test_rest_positions_formats(tmp_path):
     d.write_text(json.dumps({"something": 1}))
     with pytest.raises(CorpusError, match="no rest positions"):
         facemap.read_rest_positions(d)
+
+
+def test_rest_positions_from_a_reference_file(tmp_path):
+    """The normalize stage's reference JSON: its rest medians are the rest pose."""
+    group = reference.RefGroup(
+        markers=("a", "b", "c"),
+        source_file="t01.c3d",
+        frame_index=0,
+        frame_lab_mm=np.eye(3),
+        pose_lab_mm=np.eye(3),
+        to_head_rotation=np.eye(3),
+        to_head_translation_mm=np.zeros(3),
+        template_rms_mm=0.1,
+        n_frames_averaged=10,
+    )
+    rest = np.array([[1.0, 2.0, 3.0], [np.nan, np.nan, np.nan], [4.0, 5.0, 6.0]])
+    ref = reference.ReferencePose(
+        "SPK", "full", "atr137", group, None, ("m1", "m2", "m3"), rest, {"head": 10}
+    )
+    path = tmp_path / "reference.json"
+    reference.save_reference(ref, path)
+    got = facemap.read_rest_positions(path, "full")
+    assert sorted(got) == ["m1", "m3"]  # a marker never seen has no rest, hence no motion
+    np.testing.assert_array_equal(got["m3"], [4.0, 5.0, 6.0])
+    with pytest.raises(CorpusError, match="built for pattern 'full', not 'half'"):
+        facemap.read_rest_positions(path, "half")
 
 
 def test_cli_on_the_template_writes_parquet_glb_and_summary(tmp_path, layout, mesh, full):

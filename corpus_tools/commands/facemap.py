@@ -135,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
     if not args.markers:
         return 0
     if args.reference is not None:
-        rest = facemap.read_rest_positions(args.reference)
+        rest = facemap.read_rest_positions(args.reference, args.pattern)
     else:
         rest = dict(zip(placement.markers, placement.positions_mm, strict=True))
     provenance = {
