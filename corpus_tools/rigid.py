@@ -103,7 +103,7 @@ def _centre(
     """Weighted centroids (F, 3), centred points (F, N, 3, zero where unused), counts."""
     count = weights.sum(axis=1)
     safe = np.maximum(count, 1.0)
-    centroid = np.einsum("fn,fnk->fk", weights, filled) / safe[:, None]
+    centroid = (weights[:, None, :] @ filled)[:, 0, :] / safe[:, None]
     centred = (filled - centroid[:, None, :]) * weights[..., None]
     return centroid, centred, count
 
@@ -130,7 +130,7 @@ def reference_conditioning(
     """
     filled, weights, _ = _masked(points, mask)
     _, centred, count = _centre(filled, weights)
-    scatter = np.einsum("fni,fnj->fij", centred, centred)
+    scatter = np.swapaxes(centred, -1, -2) @ centred
     eig = np.linalg.eigvalsh(scatter)  # ascending
     singular = np.sqrt(np.clip(eig, 0.0, None))[:, ::-1]
     return count.astype(np.int64), singular
@@ -169,7 +169,7 @@ def fit_rigid(
     dst_b = _broadcast_dst(dst, n_frames)
     src_c, src_centred, _ = _centre(filled, weights)
     dst_c, dst_centred, _ = _centre(np.where(weights[..., None] > 0, dst_b, 0.0), weights)
-    cov = np.einsum("fni,fnj->fij", src_centred, dst_centred)  # sum src_c dst_c^T
+    cov = np.swapaxes(src_centred, -1, -2) @ dst_centred  # sum src_c dst_c^T
     u, _, vt = np.linalg.svd(cov)
     v = np.swapaxes(vt, -1, -2)
     ut = np.swapaxes(u, -1, -2)
@@ -178,7 +178,7 @@ def fit_rigid(
     d = np.ones((n_frames, 3))
     d[:, 2] = sign
     rotation = (v * d[:, None, :]) @ ut
-    translation = dst_c - np.einsum("fij,fj->fi", rotation, src_c)
+    translation = dst_c - (rotation @ src_c[..., None])[..., 0]
     return rotation, translation
 
 
@@ -202,7 +202,7 @@ def fit_affine(
     # src_centred @ A^T = dst_centred  ->  A^T = pinv(src_centred) @ dst_centred
     linear_t = np.linalg.pinv(src_centred, rcond=1e-12) @ dst_centred
     linear = np.swapaxes(linear_t, -1, -2)
-    translation = dst_c - np.einsum("fij,fj->fi", linear, src_c)
+    translation = dst_c - (linear @ src_c[..., None])[..., 0]
     return linear, translation
 
 
@@ -215,7 +215,7 @@ def apply_transform(
     (F, M, 3) or (M, 3) mm; returns (F, M, 3) (NaN stays NaN).
     """
     return (
-        np.einsum("...ij,...mj->...mi", linear, points)
+        np.asarray(points) @ np.swapaxes(linear, -1, -2)
         + np.asarray(translation_mm)[..., None, :]
     )
 
@@ -223,7 +223,7 @@ def apply_transform(
 def invert(linear: np.ndarray, translation_mm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Inverse transform: ``x = L^-1 @ (y - t)``. Shapes (..., 3, 3), (..., 3)."""
     inv = np.linalg.inv(linear)
-    return inv, -np.einsum("...ij,...j->...i", inv, translation_mm)
+    return inv, -(inv @ np.asarray(translation_mm)[..., None])[..., 0]
 
 
 def compose(
@@ -232,7 +232,7 @@ def compose(
     """``outer(inner(x))`` as one transform (broadcasting over leading axes)."""
     lo, to = outer
     li, ti = inner
-    return lo @ li, np.einsum("...ij,...j->...i", lo, ti) + to
+    return lo @ li, (lo @ np.asarray(ti)[..., None])[..., 0] + to
 
 
 def nearest_rotation(linear: np.ndarray) -> np.ndarray:

@@ -86,6 +86,13 @@ HEADPOSE_SCHEMA = pa.schema(
 """Head pose per mocap frame (``lab = R(q) @ head + t``) and the neck's (``neck_*``)."""
 
 
+def _repeated_string(value: str, n: int) -> pa.Array:
+    """``n`` copies of ``value``: a plain string array built from buffers, no objects."""
+    data = value.encode("utf-8")
+    offsets = np.arange(n + 1, dtype=np.int32) * len(data)
+    return pa.StringArray.from_buffers(n, pa.py_buffer(offsets), pa.py_buffer(data * n))
+
+
 def _dictionary(values: Sequence[str], codes: np.ndarray) -> pa.DictionaryArray:
     return pa.DictionaryArray.from_arrays(
         pa.array(codes.astype(np.int16), type=pa.int16()),
@@ -131,7 +138,7 @@ def markers_table(
     region_codes = np.array([region_values.index(r) for r in regions], dtype=np.int16)
     flat = points_mm.reshape(n, 3).astype(np.float32)
     columns = [
-        pa.array(np.full(n, utterance_id, dtype=object), pa.string()),
+        _repeated_string(utterance_id, n),
         pa.array(np.repeat(np.arange(n_frames, dtype=np.int32), n_markers)),
         pa.array(np.repeat(np.asarray(time_s, dtype=np.float64), n_markers)),
         _dictionary(markers, np.tile(np.arange(n_markers, dtype=np.int16), n_frames)),
@@ -203,7 +210,7 @@ def headpose_table(
     """
     n_frames = int(np.asarray(time_s).shape[0])
     columns = [
-        pa.array(np.full(n_frames, utterance_id, dtype=object), pa.string()),
+        _repeated_string(utterance_id, n_frames),
         pa.array(np.arange(n_frames, dtype=np.int32)),
         pa.array(np.asarray(time_s, dtype=np.float64)),
         *_pose_columns(quaternion_wxyz, translation_mm, rms_mm, n_refs, valid, n_frames),
