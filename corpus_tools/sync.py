@@ -49,6 +49,7 @@ and ``coarse_lag_s`` in the result stay the measured (camera) ones.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 from collections.abc import Iterable, Iterator, Sequence
@@ -227,11 +228,16 @@ class SyncResult:
         return self.offset_s + (1.0 + self.drift_ppm * 1e-6) * t_video_s
 
     def to_json_dict(self) -> dict[str, object]:
-        """A JSON-ready dict (tuples as lists, plain floats and ints)."""
+        """A JSON-ready dict: tuples as lists, non-finite floats (unmeasured) as None."""
+
+        def clean(v: object) -> object:
+            if isinstance(v, float) and not math.isfinite(v):
+                return None
+            return v
+
         d = asdict(self)
         for k, v in d.items():
-            if isinstance(v, tuple):
-                d[k] = list(v)
+            d[k] = [clean(x) for x in v] if isinstance(v, tuple) else clean(v)
         return d
 
 
@@ -468,6 +474,7 @@ def _source_envelope(source: AudioSource, rate_hz: int, params: SyncParams) -> n
 # --------------------------------------------------------------------------- correlation
 
 
+@functools.lru_cache(maxsize=16)
 def _band_weight(n_fft: int, rate_hz: float, band_hz: tuple[float, float]) -> np.ndarray:
     """Raised-cosine band mask over the ``rfft`` bins (0 outside, 1 inside)."""
     f = np.fft.rfftfreq(n_fft, 1.0 / rate_hz)
@@ -539,7 +546,8 @@ def _measure_windows(
     (before the polarity of the two recorders is known).
     """
     n_win = round(params.window_s * rate_hz)
-    guard = max(0.01, 2e-3)
+    taper = signal.windows.tukey(n_win, 0.1)
+    guard = 0.01
     ratio = 1.0 + model.drift
     excl = max(1, round(1e-3 * rate_hz))
     out = []
@@ -561,9 +569,9 @@ def _measure_windows(
         if model.drift != 0.0:  # onto the video clock: seg_rs[n] = seg(n * ratio)
             seg = soxr.resample(seg, rate_hz * ratio, rate_hz, quality="VHQ")
         tau_pred = (p0 - j0) / ratio
-        n_fft = sfft.next_fast_len(seg.shape[0] + n_win, real=True)
+        # Circular correlation of the segment's length: lags 0 .. len - n_win do not wrap.
+        n_fft = sfft.next_fast_len(seg.shape[0], real=True)
         weight = _band_weight(n_fft, rate_hz, params.band_hz)
-        taper = signal.windows.tukey(n_win, 0.1)
         c = _gcc_phat(sfft.rfft(seg, n_fft), v * taper, n_fft, weight, params.phat_beta)
         n_lag = seg.shape[0] - n_win + 1
         c = c[:n_lag]
