@@ -1,7 +1,9 @@
 """Cut one take's utterances into the corpus: video, audio and mocap clips of equal span.
 
 For every item of a take in the plan (:mod:`corpus_tools.plan`), three files are written
-under ``<out-dir>`` (``data/<speaker>/<pattern>`` of the release layout), each atomically:
+under ``<out-dir>`` (``data/<speaker>/<pattern>`` of the release layout). Each is written
+through a temporary name, and the three are renamed into place only when all three are
+complete, so a failure leaves neither a partial file nor an item with one clip missing:
 
 ``video/<item>.dv``
     The DV frames ``[dv_first_frame, dv_first_frame + n)`` of the take, byte for byte
@@ -102,6 +104,40 @@ def _check_dv_timecodes(tc: np.ndarray, item: Mapping[str, Any], dv_path: Path) 
         )
 
 
+def _write_item(
+    item: Mapping[str, Any], dv_path: Path, c3d_path: Path, dat_path: Path, out_dir: Any
+) -> None:
+    """Write an item's three clips: staged under hidden names, renamed when all are done.
+
+    So an item is either complete (video, audio and mocap) or absent; a failure removes
+    the staged files of the item.
+    """
+    final = clip_paths(out_dir, item["item_id"])
+    staged = {k: p.with_name(f".{p.name}.staged") for k, p in final.items()}
+    try:
+        cut_dv(dv_path, staged["video"], item["dv_first_frame"], item["n_video_frames"])
+        audio = cut_dat_audio(
+            dat_path,
+            item["dat_first_sample"],
+            item["sync_drift_ppm"],
+            item["n_audio_samples"],
+        )
+        write_clip_wav(staged["audio"], audio)
+        del audio
+        first, n_mocap = item["mocap_first_index"], item["n_mocap_frames"]
+        window = read_c3d(c3d_path, frames=(first, first + n_mocap))
+        # the window's own timecode must put its frame 0 at tc_in (write_segment checks)
+        write_segment(
+            window, staged["mocap"], 0, n_mocap, start_tc_frame=item["tc_in_frame"]
+        )
+        for kind in ("video", "audio", "mocap"):
+            os.replace(staged[kind], final[kind])
+    except BaseException:
+        for path in staged.values():
+            path.unlink(missing_ok=True)
+        raise
+
+
 def segment_take(
     plan: Mapping[str, Any],
     take: str,
@@ -141,21 +177,7 @@ def segment_take(
         _check_dv_timecodes(tc, item, dv_path)
     records = []
     for item in items:
-        paths = clip_paths(out_dir, item["item_id"])
-        cut_dv(dv_path, paths["video"], item["dv_first_frame"], item["n_video_frames"])
-        audio = cut_dat_audio(
-            dat_path,
-            item["dat_first_sample"],
-            item["sync_drift_ppm"],
-            item["n_audio_samples"],
-        )
-        write_clip_wav(paths["audio"], audio)
-        first, n_mocap = item["mocap_first_index"], item["n_mocap_frames"]
-        window = read_c3d(c3d_path, frames=(first, first + n_mocap))
-        # the window's own timecode must put its frame 0 at tc_in (checked by write_segment)
-        write_segment(
-            window, paths["mocap"], 0, n_mocap, start_tc_frame=item["tc_in_frame"]
-        )
+        _write_item(item, dv_path, c3d_path, dat_path, out_dir)
         record = {
             "speaker": plan["speaker"],
             "pattern": plan["pattern"],
