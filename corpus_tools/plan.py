@@ -21,9 +21,13 @@ The sync model is used as the sync stage reports it: its ``offset_s`` already re
 the picture (the per-speaker acoustic delay between the camera mic and the DAT mics is
 applied there, :mod:`corpus_tools.sync`), so nothing is added here.
 
-Every refusal names the file, the line and the item. Coverage of the inventory (items not
-cut) is reported per category; whether missing items are an error (a real session) or a
-warning (the sample session) is the caller's choice (:func:`check_coverage`).
+Every refusal names the file, the line and the item. A cut that crosses midnight
+(``23:59:59;29`` to ``00:00:00;00``) is refused as ``tc_out`` not after ``tc_in``: a
+session recorded across midnight would need its timecodes unwrapped first.
+
+Coverage of the inventory (items not cut) is reported per category; whether missing items
+are an error (a real session) or a warning (the sample session) is the caller's choice
+(:func:`check_coverage`).
 """
 
 from __future__ import annotations

@@ -443,3 +443,35 @@ def test_timecode_label_round_trip_of_cuts(sample_session):
     frames = np.array([(c.tc_in_frame, c.tc_out_frame) for c in cuts])
     assert (frames[:, 1] > frames[:, 0]).all()
     assert [format_timecode(c.tc_in_frame) for c in cuts] == [c.tc_in for c in cuts]
+
+
+def test_a_take_with_a_timecode_break_maps_cuts_through_the_frames_own_timecodes():
+    from corpus_tools.cuts import Cut
+    from corpus_tools.plan import _dv_first_frame
+
+    runs = [(0, 108000, 100), (100, 120000, 50)]  # a break after DV frame 99
+    dv_doc = {
+        "path": "dv/t.dv",
+        "runs": [
+            {
+                "dv_first_frame": a,
+                "tc_first_frame": tc,
+                "n_frames": n,
+                "tc_first": format_timecode(tc),
+                "tc_end": format_timecode(tc + n),
+            }
+            for a, tc, n in runs
+        ],
+    }
+
+    def cut(tc_in: int, tc_out: int) -> Cut:
+        return Cut(
+            "a01", "t", format_timecode(tc_in), format_timecode(tc_out), tc_in, tc_out, 2
+        )
+
+    assert _dv_first_frame(cut(108010, 108090), dv_doc, "line 2", Path("c")) == 10
+    assert _dv_first_frame(cut(120005, 120050), dv_doc, "line 2", Path("c")) == 105
+    with pytest.raises(CorpusError, match=r"runs past the end .* \(a timecode break\)"):
+        _dv_first_frame(cut(108090, 108110), dv_doc, "line 2", Path("c"))
+    with pytest.raises(CorpusError, match=r"outside its DV take dv/t.dv, which covers"):
+        _dv_first_frame(cut(110000, 110010), dv_doc, "line 2", Path("c"))

@@ -38,9 +38,9 @@ PRE_FRAMES = 2  # the C3D starts 2 video frames before the DV
 FOREHEAD = ("forehead_l_1", "forehead_r_1", "forehead_l_2", "forehead_r_2")
 
 
-def _c3d(path: Path, *, start: str | None, labels=FOREHEAD, rate_hz=120.0, n_video=24):
+def _c3d(path: Path, *, start: str | None, labels=FOREHEAD, rate_hz=120.0, spf=4):
     rng = np.random.default_rng(5)
-    points = rng.normal(size=(4 * n_video, len(labels), 3)) * 20.0
+    points = rng.normal(size=(4 * 24, len(labels), 3)) * 20.0
     write_c3d(
         path,
         labels,
@@ -48,6 +48,7 @@ def _c3d(path: Path, *, start: str | None, labels=FOREHEAD, rate_hz=120.0, n_vid
         rate_hz=rate_hz,
         start_timecode=start,
         subject_prefix="F01",
+        subframes_per_frame=spf,
     )
 
 
@@ -194,8 +195,9 @@ def test_refuses_dat_at_44k_or_24_bit(raw, tmp_path, rate, subtype, message):
         ({"labels": FOREHEAD[:3]}, "head reference marker.* missing: forehead_r_2"),
         ({"rate_hz": 100.0}, "rate 100 Hz, expected 120 Hz"),
         ({"start": None}, "no TIMECODE group"),
+        ({"spf": 5}, r"SUBFRAMESPERFRAME is 5, but 120 Hz / 29.97 fps = 4"),
     ],
-    ids=["no-head-ref", "100Hz", "no-timecode"],
+    ids=["no-head-ref", "100Hz", "no-timecode", "5-subframes"],
 )
 def test_refuses_bad_c3d(raw, tmp_path, kw, message):
     bad = tmp_path / "t1.c3d"
