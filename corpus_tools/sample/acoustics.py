@@ -226,7 +226,8 @@ def iter_camera_mic(
     rate_hz
         Sample rate of source and output (Hz).
     rng
-        Draws the room's tail and the noise (in block order: same block size, same noise).
+        Draws the room's tail, then the noise (sequentially: the recording does not
+        depend on ``block_frames``).
     start_s, duration_s
         Timeline span of the output (s); ``duration_s=None`` runs to the end of the source.
     snr_db
@@ -333,7 +334,8 @@ def iter_dat(
     rate_hz
         Nominal rate of source and DAT (Hz).
     rng
-        Draws the noise (in block order).
+        Draws the noise (through one child generator per channel, so the recording does
+        not depend on ``block_frames``).
     start_s
         Timeline time of DAT sample 0 (s); may be negative.
     drift_ppm
@@ -354,9 +356,11 @@ def iter_dat(
     ratio = 1.0 + drift_ppm * 1e-6
     kernels, centre = _dat_kernels(rate_hz)
     level = [g * reference_rms * 10 ** (-snr_db / 20) for g in _DAT_GAINS]
+    # One child generator per channel: the noise does not depend on the block size.
+    rng0, rng1 = rng.spawn(2)
     noises = (
-        _Noise(rng, rate_hz, "white", level[0]),
-        _Noise(rng, rate_hz, "pink", level[1] * 10 ** (_DAT_CH1_EXTRA_NOISE_DB / 20)),
+        _Noise(rng0, rate_hz, "white", level[0]),
+        _Noise(rng1, rate_hz, "pink", level[1] * 10 ** (_DAT_CH1_EXTRA_NOISE_DB / 20)),
     )
     gains = np.array(_DAT_GAINS)
     # Source samples needed: m DAT samples span m / ratio timeline samples, plus a margin

@@ -34,7 +34,10 @@ _VOWEL_NAMES = tuple(_VOWELS)
 #: Onset kinds: no consonant, stop (lips/tongue closed, then a burst), fricative, nasal.
 _ONSETS = ("none", "stop", "fricative", "nasal")
 _ONSET_P = (0.25, 0.35, 0.25, 0.15)
-_BANDWIDTHS_HZ = (70.0, 100.0, 160.0)
+_ASPIRATION_DB = -18.0  # breath noise in the vowels, re the harmonic part
+_F0_WANDER = 0.06  # slow random F0 wander (relative standard deviation)
+_JITTER = 0.02  # relative period-to-period F0 jitter (standard deviation)
+_ONSET_DB = -10.0  # stop bursts and fricatives, re the vowels
 _FRAME_S = 0.005  # formant trajectories are updated every 5 ms
 _PEAK = 0.5
 
@@ -74,6 +77,7 @@ class _Syllable:
     onset: str
     vowel: str
     f0_scale: float
+    f0_glide: float  # pitch at the syllable's end over its start
 
 
 def _plan(category: str, rng: np.random.Generator) -> tuple[float, list[_Syllable]]:
@@ -125,6 +129,7 @@ def _plan(category: str, rng: np.random.Generator) -> tuple[float, list[_Syllabl
                 onset=onset,
                 vowel=vowel,
                 f0_scale=rng.uniform(0.92, 1.1),
+                f0_glide=rng.uniform(0.88, 1.12),
             )
         )
         t += lengths[k]
@@ -152,7 +157,7 @@ def _pulse_train(
         i = int(t)
         if i >= n - 1:
             break
-        period = rate_hz / f0_hz[i] * (1.0 + 0.015 * rng.standard_normal())
+        period = rate_hz / f0_hz[i] * (1.0 + _JITTER * rng.standard_normal())
         amp = 1.0 + 0.08 * rng.standard_normal()  # shimmer
         frac = t - i
         out[i] += amp * (1.0 - frac)
@@ -162,7 +167,10 @@ def _pulse_train(
 
 
 def _formant_filter(
-    x: np.ndarray, rate_hz: int, formants_hz: np.ndarray, bandwidths_hz: tuple[float, ...]
+    x: np.ndarray,
+    rate_hz: int,
+    formants_hz: np.ndarray,
+    bandwidths_hz: tuple[float, ...] = (70.0, 100.0, 160.0),
 ) -> np.ndarray:
     """Cascade of time-varying two-pole resonators (unity gain at DC).
 
@@ -185,6 +193,16 @@ def _formant_filter(
             out[seg], zi = signal.lfilter(b, a, y[seg], zi=zi)
         y = out
     return y
+
+
+def _rms(x: np.ndarray, where: np.ndarray) -> float:
+    """RMS of ``x`` over the samples ``where`` is true (1 when there are none)."""
+    v = float(np.sqrt(np.mean(x[where] ** 2))) if np.any(where) else 1.0
+    return v if v > 0 else 1.0
+
+
+def _db(level_db: float) -> float:
+    return 10.0 ** (level_db / 20.0)
 
 
 def _smooth(x: np.ndarray, rate_hz: int, width_s: float) -> np.ndarray:
@@ -248,7 +266,8 @@ def synthesize_item(
             round(rng.uniform(0.015, 0.035) * rate_hz),
             round(rng.uniform(0.03, 0.06) * rate_hz),
         )
-        f0_scale[i_on:i_end] = syl.f0_scale
+        # each syllable's pitch glides (rise or fall) around its accent level
+        f0_scale[i_on:i_end] = syl.f0_scale * np.linspace(1.0, syl.f0_glide, i_end - i_on)
         opening_target[i_v:i_end] = opening * rng.uniform(0.8, 1.0)
         rounding_target[i_on:i_end] = rounding
         # Formant glide from an onset locus to the vowel target over the first 40 %.
@@ -285,17 +304,30 @@ def synthesize_item(
     # F0: declination over the item, per-syllable accent, slow random wander.
     t = np.arange(n) / rate_hz
     wander = _smooth(rng.standard_normal(n), rate_hz, 0.2)
-    wander *= 0.03 / max(np.std(wander), 1e-12)
+    wander *= _F0_WANDER / max(np.std(wander), 1e-12)
     f0 = f0_base * (1.0 - 0.12 * t / max(total_s, 1e-9)) * _smooth(f0_scale, rate_hz, 0.06)
     f0 *= 1.0 + wander
     pulses = _pulse_train(n, rate_hz, f0, rng)
     # Glottal shaping: two real poles (-12 dB/octave); aspiration noise rides on voicing.
     glottal = signal.lfilter([1.0], np.convolve([1.0, -0.97], [1.0, -0.97]), pulses)
     glottal *= (1.0 - 0.97) ** 2 * 30.0
-    aspiration = rng.standard_normal(n) * 0.04
-    excitation = voicing * (glottal + aspiration)
-    voiced = _formant_filter(excitation, rate_hz, formants, _BANDWIDTHS_HZ)
-    speech = signal.lfilter([1.0, -0.97], [1.0], voiced + noise_src)  # lip radiation
+    aspiration = rng.standard_normal(n)
+    radiate = ([1.0, -0.97], [1.0])  # lip radiation: +6 dB/octave
+    harmonic = signal.lfilter(
+        *radiate, _formant_filter(voicing * glottal, rate_hz, formants)
+    )
+    breath = signal.lfilter(
+        *radiate, _formant_filter(voicing * aspiration, rate_hz, formants)
+    )
+    unvoiced = signal.lfilter(*radiate, noise_src)
+    # Levels: aspiration _ASPIRATION_DB and unvoiced onsets _ONSET_DB below the vowels.
+    vowel_rms = _rms(harmonic, voicing > 0.5)
+    speech = harmonic
+    speech = speech + breath * vowel_rms / _rms(breath, voicing > 0.5) * _db(_ASPIRATION_DB)
+    if np.any(noise_src != 0):
+        speech = speech + unvoiced * vowel_rms / _rms(unvoiced, noise_src != 0) * _db(
+            _ONSET_DB
+        )
     speech[: round(0.01 * rate_hz)] *= np.linspace(0.0, 1.0, round(0.01 * rate_hz))
     peak = np.max(np.abs(speech))
     speech *= _PEAK / peak if peak > 0 else 0.0
