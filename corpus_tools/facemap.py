@@ -43,6 +43,28 @@ The assignment (which markers, which weights) depends only on the mesh, the plac
 the pattern, so it is computed once (:func:`assign_markers`) as a sparse matrix W
 (n_vertices × n_markers); the motion of every frame is then two matrix products
 (:func:`map_motion`).
+
+Products per utterance (:func:`facemap_utterance`)
+--------------------------------------------------
+``face/<item>.parquet``: the per-vertex motion, tidy, one row group, zstd::
+
+    utterance_id  string   <speaker>-<pattern>-<item>
+    frame         int32    0-based mocap frame of the clip (as in markers/<item>.parquet)
+    time_s        float64  frame · 1001/120000 s from the clip start
+    vertex        int32    0-based vertex index: OBJ vertex ``vertex + 1`` of the mesh
+    dx, dy, dz    float32  displacement from the mesh's rest position, mm, head frame
+                           (rounded to multiples of 2⁻¹² mm); NaN = no motion known
+
+Rows are ordered by frame then vertex, every vertex at every frame, so
+``df[["dx", "dy", "dz"]].to_numpy().reshape(n_frames, n_vertices, 3)`` is the motion
+array; the animated position of vertex i is ``mesh vertex i + (dx, dy, dz)``. The schema
+metadata key ``corpus_tools.facemap`` holds JSON provenance: mesh and placement file names
+and SHA-256, layout, pattern, ``n_neighbours``, ``max_distance_mm``, ``rest``
+("reference" or "placement"), ``n_vertices``, ``unmapped_vertices`` (indices), units.
+
+``face/<item>.glb``: the same motion as a glTF 2.0 morph-target animation
+(:mod:`corpus_tools.gltf`), lasting n_frames · 1001/120000 s. Its reconstruction error
+against the Parquet is reported in the summary record (:class:`FaceSummary`).
 """
 
 from __future__ import annotations
@@ -69,6 +91,10 @@ N_NEIGHBOURS = 3
 MAX_DISTANCE_MM = 35.0
 CANDIDATE_ROLES = ("face", "head_ref")
 MOCAP_PERIOD_S = 1001 / 120000  # 4 mocap frames per NTSC video frame
+QUANTUM_MM = 2.0**-12
+"""Vertex motion is rounded to multiples of this (0.24 µm) before it is stored: exact in
+float32 below 2 m, 400× below the markers' noise, and it halves the Parquet size (the
+noise-level mantissa bits do not compress)."""
 _COINCIDENT_MM = 1e-3
 _EPS = 1e-9
 
@@ -392,12 +418,22 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
     frame = table.column("frame").to_numpy().astype(np.int64)
     time_s = table.column("time_s").to_numpy().astype(np.float64)
     marker = table.column("marker").combine_chunks()
-    if pa.types.is_dictionary(marker.type):
+    if pa.types.is_dictionary(
+        marker.type
+    ):  # re-encode: chunks may have had own dictionaries
         marker = marker.cast(pa.string())
-    marker_names = marker.to_pylist()
-    names: list[str] = list(dict.fromkeys(marker_names))
-    m_index = {n: i for i, n in enumerate(names)}
-    mcode = np.array([m_index[n] for n in marker_names], dtype=np.int64)
+    if marker.null_count:
+        raise CorpusError("markers table has rows without a marker name", path=path)
+    marker = pa.compute.dictionary_encode(marker)
+    codes = marker.indices.to_numpy(zero_copy_only=False).astype(np.int64)
+    dictionary = marker.dictionary.to_pylist()
+    # markers in order of first appearance (the file's layout order)
+    used, first = np.unique(codes, return_index=True)
+    used = used[np.argsort(first)]
+    names = [str(dictionary[c]) for c in used]
+    remap = np.full(len(dictionary), -1, dtype=np.int64)
+    remap[used] = np.arange(used.size)
+    mcode = remap[codes]
     frames, fcode = np.unique(frame, return_inverse=True)
     times = np.full(frames.size, np.nan)
     times[fcode] = time_s
@@ -696,6 +732,7 @@ def facemap_utterance(
     from corpus_tools import gltf
 
     motion = map_motion(assignment, marker_motion(frames, rest_mm, assignment.markers))
+    motion = np.round(motion / QUANTUM_MM) * QUANTUM_MM
     unmapped = assignment.unmapped
     mapped = np.ones(mesh.n_vertices, dtype=bool)
     mapped[unmapped] = False
