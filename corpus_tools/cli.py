@@ -25,21 +25,27 @@ COMMANDS = (
     "segment",
     "normalize",
     "facemap",
+    "reference",
     "release",
     "verify",
     "diff",
 )
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Collect the sub-commands whose modules are present."""
+def build_parser(only: str | None = None) -> argparse.ArgumentParser:
+    """Collect the sub-commands whose modules are present (or just ``only``).
+
+    Importing one command module costs little, importing all of them about a second
+    (numerics, plotting, the sample generator): a per-take job runs one command, so
+    ``main`` builds the parser of that command alone.
+    """
     parser = argparse.ArgumentParser(
         prog="corpus-tools",
         description="Build an audio-visual speech corpus from raw studio captures.",
     )
     parser.add_argument("--version", action="version", version=__version__)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMANDS:
+    for name in COMMANDS if only is None else (only,):
         try:
             module = importlib.import_module(f"corpus_tools.commands.{name}")
         except ModuleNotFoundError as exc:
@@ -52,7 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the console script."""
-    parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.print_help()

@@ -28,3 +28,42 @@ def shared_testdata() -> Path:
     if not path.is_dir():
         pytest.skip(f"shared test data not found at {path}")
     return path
+
+
+WORKFLOW_FILES = ("Snakefile", "workflow", "config", "manifests")
+
+
+def copy_workflow(dest: Path) -> Path:
+    """Copy what `snakemake` needs from the repository into ``dest`` (a working dir).
+
+    Tests run the workflow in a copy so that they never touch the developer's
+    ``results/``, ``resources/`` or ``corpus/`` and can change config freely.
+    """
+    import shutil
+
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in WORKFLOW_FILES:
+        src = REPO / name
+        if src.is_dir():
+            shutil.copytree(src, dest / name, ignore=shutil.ignore_patterns("__pycache__"))
+        elif src.is_file():
+            shutil.copy2(src, dest / name)
+    (dest / "profiles").symlink_to("workflow/profiles")
+    return dest
+
+
+def run_snakemake(workdir: Path, *args: str, timeout: float = 1200):
+    """Run snakemake in ``workdir`` with the venv's executables on PATH."""
+    import subprocess
+    import sys
+
+    bindir = str(Path(sys.executable).parent)
+    env = {**os.environ, "PATH": bindir + os.pathsep + os.environ.get("PATH", "")}
+    return subprocess.run(
+        [str(Path(bindir) / "snakemake"), *args],
+        cwd=workdir,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )

@@ -1,0 +1,103 @@
+"""The Snakemake workflow as a user runs it: config validation and job planning."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import yaml
+
+from conftest import copy_workflow, run_snakemake
+
+
+def _set_config(workdir: Path, change) -> None:
+    path = workdir / "config" / "config.yaml"
+    config = yaml.safe_load(path.read_text())
+    change(config)
+    path.write_text(yaml.safe_dump(config, sort_keys=False))
+
+
+def test_dry_run_plans_jobs_per_take(tmp_path):
+    work = copy_workflow(tmp_path / "wf")
+    result = run_snakemake(work, "-n", "--quiet", "rules")
+    assert result.returncode == 0, result.stderr
+    out = result.stdout + result.stderr
+    # one segment/normalize job per take, never per utterance
+    takes = {
+        (p, line.split("\t")[0])
+        for p in ("full", "half", "forehead")
+        for line in (work / "config/sample/SAMPLE" / p / "takes.tsv").read_text().splitlines()[1:]
+    }
+    assert len(takes) >= 6
+    for pattern, take in takes:
+        assert f"segment_SAMPLE_{pattern}_{take}" in out
+        assert f"normalize_SAMPLE_{pattern}_{take}" in out
+
+
+def test_config_typo_is_refused_with_the_key(tmp_path):
+    work = copy_workflow(tmp_path / "wf")
+    _set_config(work, lambda c: c["sync"].update({"windw_s": 2.0}))
+    result = run_snakemake(work, "-n")
+    assert result.returncode != 0
+    assert "windw_s" in result.stderr + result.stdout
+
+
+def test_speaker_typo_is_refused_with_file_and_key(tmp_path):
+    work = copy_workflow(tmp_path / "wf")
+    path = work / "config/speakers/SAMPLE.yaml"
+    path.write_text(path.read_text().replace("coverage:", "coverag:"))
+    result = run_snakemake(work, "-n")
+    assert result.returncode != 0
+    text = result.stderr + result.stdout
+    assert "SAMPLE.yaml" in text and "coverag" in text
+
+
+def test_unlisted_speaker_file_is_refused(tmp_path):
+    work = copy_workflow(tmp_path / "wf")
+    _set_config(work, lambda c: c["speakers"].append("F99"))
+    result = run_snakemake(work, "-n")
+    assert result.returncode != 0
+    assert "F99" in result.stderr + result.stdout
+
+
+def test_second_speaker_takes_one_file_and_one_line(tmp_path):
+    work = copy_workflow(tmp_path / "wf")
+    raw = tmp_path / "raw" / "F02"
+    subprocess.run(
+        [
+            str(Path(sys.executable).parent / "corpus-tools"),
+            "sample",
+            str(raw),
+            "--speaker",
+            "F02",
+            "--patterns",
+            "forehead",
+            "--seed",
+            "7",
+        ],
+        check=True,
+        capture_output=True,
+    )
+    (work / "config/speakers/F02.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "id": "F02",
+                "raw": str(raw),
+                "patterns": ["forehead"],
+                "layout": "config/layouts/atr137.tsv",
+                "coverage": "warn",
+            }
+        )
+    )
+    _set_config(work, lambda c: c["speakers"].append("F02"))
+    result = run_snakemake(work, "-n", "--quiet", "rules")
+    assert result.returncode == 0, result.stderr
+    out = result.stdout + result.stderr
+    f02_takes = [
+        line.split("\t")[0]
+        for line in (raw / "forehead/takes.tsv").read_text().splitlines()[1:]
+    ]
+    assert f02_takes
+    for take in f02_takes:
+        assert f"segment_F02_forehead_{take}" in out
