@@ -146,7 +146,7 @@ def main() -> int:
         cmd = [
             sys.executable,
             "-c",
-            "import sys; from corpus_tools.cli import main; sys.exit(main())",
+            _CHILD,
             "normalize",
             "--layout",
             str(LAYOUT_PATH),
@@ -169,6 +169,8 @@ def main() -> int:
         t0 = time.perf_counter()
         done = subprocess.run(cmd, check=True, capture_output=True, text=True)
         wall = time.perf_counter() - t0
+        if "child peak RSS" not in done.stderr:
+            raise SystemExit(f"no RSS report from the job: {done.stderr}")
         rss_mb = float(done.stderr.split("child peak RSS")[1].split()[0])
         out_mb = sum(p.stat().st_size for p in (work / "markers").iterdir()) / 2**20
         print(

@@ -621,3 +621,65 @@ def test_commands_reference_and_normalize(speaker: Speaker, tmp_path: Path) -> N
     bad[bad.index("--speaker") + 1] = "M02"
     with pytest.raises(CorpusError, match="F01"):
         _run(normalize_cmd, bad)
+
+
+def test_named_reference_frame(speaker: Speaker) -> None:
+    take = make_clip(speaker, 120, seed=8, gaps=False).lab_mm.copy()
+    temple = speaker.layout.names.index("contour_l_temple")
+    take[40:50, temple] = np.nan
+    trial = FakeTrial("take01.c3d", speaker.layout.names, take)
+    ref = build_reference([trial], LAYOUT, speaker="F01", pattern="full", frame=60)
+    assert ref.head.frame_index == 60
+    assert ref.neck is not None and ref.neck.frame_index == 60
+    np.testing.assert_array_equal(
+        ref.head.frame_lab_mm,
+        take[60][[speaker.layout.names.index(n) for n in ref.head.markers]],
+    )
+    with pytest.raises(CorpusError, match="frame 45"):
+        build_reference([trial], LAYOUT, speaker="F01", pattern="full", frame=45)
+    with pytest.raises(CorpusError, match="outside"):
+        build_reference([trial], LAYOUT, speaker="F01", pattern="full", frame=500)
+
+
+def test_forehead_command_writes_head_pose_only(tmp_path: Path) -> None:
+    from corpus_tools.commands import normalize as normalize_cmd
+    from corpus_tools.commands import reference as reference_cmd
+    from corpus_tools.io.c3d import write_c3d
+
+    spk = make_speaker("forehead", seed=3)
+    names = spk.layout.names
+    layout_path = REPO / "config" / "layouts" / "atr137.tsv"
+    take = tmp_path / "take01.c3d"
+    write_c3d(take, names, make_clip(spk, 400, seed=9).lab_mm, start_timecode="03:00:00;00")
+    ref_path = tmp_path / "ref.json"
+    common = ["--layout", str(layout_path), "--pattern", "forehead", "--speaker", "F01"]
+    assert (
+        _run(reference_cmd, ["reference", *common, "--out", str(ref_path), str(take)]) == 0
+    )
+    clip = make_clip(spk, 240, seed=41)
+    path = tmp_path / "s001.c3d"
+    write_c3d(path, names, clip.lab_mm, start_timecode="03:00:10;00")
+    argv = [
+        "normalize",
+        *common,
+        "--reference",
+        str(ref_path),
+        "--headpose-dir",
+        str(tmp_path / "headpose"),
+        "--summary",
+        str(tmp_path / "s.json"),
+        str(path),
+    ]
+    assert _run(normalize_cmd, argv) == 0
+    assert not (tmp_path / "markers").exists()
+    pose = tables.read_headpose(tmp_path / "headpose" / "s001.parquet")
+    assert pose.column("utterance_id")[0].as_py() == "F01-forehead-s001"
+    assert pose.column("valid").to_numpy().all()
+    assert not pose.column("neck_valid").to_numpy().any()
+    assert np.isnan(pose.column("neck_qw").to_numpy()).all()
+    q = np.stack([pose.column(c).to_numpy() for c in ("qw", "qx", "qy", "qz")], axis=1)
+    rot = Rotation.from_quat(q, scalar_first=True).as_matrix()
+    rel = np.einsum("fji,fjk->fik", clip.head_rotation, rot)
+    assert rms(np.degrees(Rotation.from_matrix(rel).magnitude())) < 0.5
+    (summary,) = json.loads((tmp_path / "s.json").read_text())
+    assert summary["gap_fraction"] is None and summary["invalid_frames"] == 0
