@@ -186,12 +186,7 @@ class PoseTrack:
 
     def reason_counts(self) -> dict[str, int]:
         """``{reason: frames}`` of the invalid frames."""
-        counts = np.bincount(self.reason.astype(np.int64), minlength=len(rigid.REASONS))
-        return {
-            name: int(counts[i])
-            for i, name in sorted(enumerate(rigid.REASONS), key=lambda p: p[1])
-            if i and counts[i]
-        }
+        return rigid.count_reasons(self.reason)
 
 
 @dataclass(frozen=True)

@@ -49,6 +49,7 @@ __all__ = [
     "FrameFit",
     "apply_transform",
     "compose",
+    "count_reasons",
     "fit_affine",
     "fit_frames",
     "fit_rigid",
@@ -315,12 +316,17 @@ class FrameFit:
 
     def reason_counts(self) -> dict[str, int]:
         """``{reason: n_frames}`` for the invalid frames, sorted by reason name."""
-        counts = np.bincount(self.reason.astype(np.int64), minlength=len(REASONS))
-        return {
-            REASONS[i]: int(counts[i])
-            for i in sorted(range(1, len(REASONS)), key=REASONS.__getitem__)
-            if counts[i]
-        }
+        return count_reasons(self.reason)
+
+
+def count_reasons(reason: np.ndarray) -> dict[str, int]:
+    """``{reason: n_frames}`` of the invalid codes in ``reason``, sorted by name."""
+    counts = np.bincount(np.asarray(reason, dtype=np.int64), minlength=len(REASONS))
+    return {
+        REASONS[i]: int(counts[i])
+        for i in sorted(range(1, len(REASONS)), key=REASONS.__getitem__)
+        if counts[i]
+    }
 
 
 def fit_frames(
