@@ -77,10 +77,11 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import scipy.sparse as sp
 
-from corpus_tools import reference
+from corpus_tools import gltf, reference
 from corpus_tools.atomic import atomic_path
 from corpus_tools.errors import CorpusError
 from corpus_tools.facemesh import FaceMesh, Placement, boundary_edges
@@ -409,7 +410,7 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
     if table.num_rows == 0:
         raise CorpusError("markers table has no rows", path=path)
     utt = table.column("utterance_id").combine_chunks()
-    uniq = pa.compute.unique(utt).to_pylist()
+    uniq = pc.unique(utt).to_pylist()
     if len(uniq) != 1:
         raise CorpusError(
             f"expected one utterance per markers file, found {len(uniq)}: {uniq[:3]}",
@@ -424,7 +425,7 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
         marker = marker.cast(pa.string())
     if marker.null_count:
         raise CorpusError("markers table has rows without a marker name", path=path)
-    marker = pa.compute.dictionary_encode(marker)
+    marker = pc.dictionary_encode(marker)
     codes = marker.indices.to_numpy(zero_copy_only=False).astype(np.int64)
     dictionary = marker.dictionary.to_pylist()
     # markers in order of first appearance (the file's layout order)
@@ -729,8 +730,6 @@ def facemap_utterance(
         Provenance stored in the Parquet schema metadata and in the ``.glb`` asset
         extras (mesh name and hash, pattern, …).
     """
-    from corpus_tools import gltf
-
     motion = map_motion(assignment, marker_motion(frames, rest_mm, assignment.markers))
     motion = np.round(motion / QUANTUM_MM) * QUANTUM_MM
     unmapped = assignment.unmapped
@@ -773,7 +772,7 @@ def facemap_utterance(
         mesh.vertices_mm / gltf.MM_PER_M,
         mesh.triangles,
         clip,
-        frames.time_s - 0.0,
+        frames.time_s,
         period_s=period,
         name=frames.utterance_id,
         extras=extras,

@@ -618,9 +618,11 @@ def template_mesh() -> FaceMesh:
             axis=0,
         )
         vec = allp[bars[:, 0]] - allp[bars[:, 1]]
-        length = np.linalg.norm(vec, axis=1)
+        length = np.hypot(vec[:, 0], vec[:, 1])
         want = size(0.5 * (allp[bars[:, 0]] + allp[bars[:, 1]]))
-        want = want * 1.2 * math.sqrt((length**2).sum() / (want**2).sum())
+        # fsum, not ndarray.sum: exact, so the result does not depend on SIMD reduction
+        # order and the generated file is the same on every machine
+        want = want * 1.2 * math.sqrt(math.fsum(length**2) / math.fsum(want**2))
         force = np.maximum(want - length, 0.0)
         fvec = (force / length)[:, None] * vec
         move = np.zeros_like(allp)
@@ -632,8 +634,9 @@ def template_mesh() -> FaceMesh:
         ok &= d_new > 0.45 * size(newp)
         p = np.where(ok[:, None], newp, p)
 
-    allp = np.concatenate([fixed, p])
+    allp = np.round(np.concatenate([fixed, p]), 3)  # the file's precision, mm
     tri = _domain_triangles(allp, in_domain)
+    _check_rims(tri, [outline, *holes])
     # orient counter-clockwise seen from +z
     area = _signed_area_xy(np.column_stack([allp, np.zeros(len(allp))]), tri)
     tri = np.where((area < 0)[:, None], tri[:, [0, 2, 1]], tri)
@@ -645,11 +648,33 @@ def template_mesh() -> FaceMesh:
     rot = np.argmin(tri, axis=1)
     tri = np.stack([np.roll(t, -r) for t, r in zip(tri, rot, strict=True)])
     tri = tri[np.lexsort(tri.T[::-1])]
-    xy = np.round(allp, 3)
+    xy = allp
     verts = np.column_stack([xy, np.round(template_surface_z(xy[:, 0], xy[:, 1]), 3)])
     mesh = FaceMesh(verts + 0.0, tri.astype(np.int64), "template")
     check_mesh(mesh)
     return mesh
+
+
+def _check_rims(tri: np.ndarray, rings: list[np.ndarray]) -> None:
+    """The boundary must be exactly the outline and the rims, in order (generator check).
+
+    The rings' points are the first vertices, ring after ring; Delaunay triangulation
+    does not force their edges, so this checks that it kept every one of them and made
+    no other boundary edge.
+    """
+    want = set()
+    start = 0
+    for ring in rings:
+        n = ring.shape[0]
+        idx = np.arange(start, start + n)
+        want |= {tuple(sorted(e)) for e in zip(idx, np.roll(idx, -1), strict=True)}
+        start += n
+    got = {tuple(e) for e in boundary_edges(tri).tolist()}
+    if got != want:
+        raise RuntimeError(
+            f"template mesh boundary differs from its rims: {len(want - got)} rim edges "
+            f"missing, {len(got - want)} extra boundary edges (adjust the spacing)"
+        )
 
 
 def _domain_triangles(points: np.ndarray, in_domain) -> np.ndarray:

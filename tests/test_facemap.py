@@ -529,7 +529,7 @@ def test_cli_on_the_template_writes_parquet_glb_and_summary(tmp_path, layout, me
     motion = pos.astype(np.float32).astype(np.float64) - layout.template(names)[None]
     motion[~valid] = np.nan
     expected = facemap.map_motion(full, motion[:, [names.index(n) for n in full.markers]])
-    np.testing.assert_allclose(d, expected, atol=1e-4)
+    np.testing.assert_allclose(d, expected, atol=facemap.QUANTUM_MM / 2 + 1e-5)
     assert np.isfinite(d).all()
     # the glb reproduces the Parquet within the reported bound and lasts as long as the clip
     for item, n in (("a01", 150), ("a02", 90)):
@@ -540,7 +540,7 @@ def test_cli_on_the_template_writes_parquet_glb_and_summary(tmp_path, layout, me
         tab = pq.read_table(face / f"{item}.parquet")
         d = np.column_stack([tab.column(c).to_numpy() for c in ("dx", "dy", "dz")])
         err = np.linalg.norm(shown - d.reshape(n, -1, 3), axis=2)
-        assert err.max() <= rec["face_recon_max_mm"] + 1e-4
+        assert err.max() <= rec["face_recon_max_mm"] + 1e-5
         assert rec["face_vertices_without_marker"] == 0
         assert 1 <= rec["face_pca_components"] <= 16
     # same inputs, same bytes
@@ -637,7 +637,7 @@ def test_cli_with_a_user_mesh_and_placement(tmp_path, layout):
     shown = gltf.reconstruct_mm(clip.targets_m, clip.key_weights[:60])
     finite = np.isfinite(d).all(axis=2)
     err = np.linalg.norm(shown - np.nan_to_num(d), axis=2)[finite]
-    assert err.max() <= rec["face_recon_max_mm"] + 1e-4
+    assert err.max() <= rec["face_recon_max_mm"] + 1e-5
     # vertices farther than 35 mm from every placed marker have no motion and are counted
     assert rec["face_vertices_without_marker"] == a.unmapped.size
     assert np.isnan(d[:, a.unmapped]).all()
