@@ -59,4 +59,5 @@ for _sid, _pat, _take in TAKES:
             "corpus-tools facemap --mesh {input.mesh} --placement {input.placement}"
             " --layout {params.layout} --pattern {params.pattern}"
             " --reference {input.reference} --face-dir {params.out}"
+            " --max-error-mm {params.max_error} --max-components {params.max_components}"
             " --summary {output.records} {input.markers} > {log} 2>&1"

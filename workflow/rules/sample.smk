@@ -26,4 +26,4 @@ for _sid, _spk in SPEAKERS.items():
             speaker=_sid,
         shell:
             "corpus-tools sample {params.out} --seed {params.seed} --items {params.selection}"
-            " --patterns {params.patterns} --speaker {params.speaker} --replace > {log} 2>&1"
+            " --patterns {params.patterns} --speaker {params.speaker} > {log} 2>&1"

@@ -59,7 +59,7 @@ for _sid, _pat, _take in TAKES:
             f"logs/{_sid}/{_pat}/segment/{_take}.log",
         threads: 1
         resources:
-            mem_mb=2000,
+            mem_mb=800,
             runtime=60,
         params:
             take=_take,
