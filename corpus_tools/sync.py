@@ -77,7 +77,8 @@ __all__ = [
 ]
 
 BLOCK_FRAMES = 1 << 18
-_COARSE_TOL_S = 5e-3  # assumed accuracy of a coarse segment lag (s)
+_COARSE_TOL_S = 5e-3  # assumed accuracy of a checked coarse segment lag (s)
+_SUBWINDOWS = 4  # sub-windows per window in the drift-scanned candidate check
 
 
 # --------------------------------------------------------------------------- types
@@ -107,7 +108,10 @@ class SyncParams:
         Length (s) and most number of the take's segments located on the whole tape.
     coarse_candidates, verify_windows
         Envelope-correlation peaks per segment checked by waveform correlation, and the
-        number of (loudest) windows of the segment that check them.
+        number of (loudest nearby) windows that check them.
+    min_verify_psr
+        Least peak-to-sidelobe ratio of that check (coherent over the windows, scanned
+        over drift) for a candidate position on the tape to count.
     min_coarse_psr
         Least ratio of the best coarse candidate's verification score to the runner-up's
         (below it the position on the tape is ambiguous).
@@ -144,7 +148,8 @@ class SyncParams:
     coarse_segment_s: float = 20.0
     coarse_segments: int = 3
     coarse_candidates: int = 5
-    verify_windows: int = 5
+    verify_windows: int = 6
+    min_verify_psr: float = 1.6
     min_coarse_psr: float = 1.5
     max_drift_ppm: float = 300.0
     min_window_psr: float = 2.0
@@ -188,7 +193,8 @@ class SyncResult:
     confidence
         Median peak-to-sidelobe ratio of the used windows.
     coarse_psr
-        Peak-to-sidelobe ratio of the best coarse segment against the whole tape.
+        Peak-to-sidelobe ratio of the waveform check of the take's position on the tape
+        (best coarse segment).
     coarse_lag_s
         Coarse lag ``t_dat - t_video`` (s) at the take's start, from the coarse pass.
     window_times_s, window_lags_s, window_psr, window_used
@@ -601,7 +607,7 @@ class _Coarse:
     times_s: np.ndarray  # video time of each confident segment's centre
     lags_s: np.ndarray  # t_dat - t_video there
     best: int  # index (in times_s) of the segment with the clearest match
-    psr: float  # its verification score over the runner-up's
+    psr: float  # its check's peak-to-sidelobe ratio
     drift: float  # rough drift from the segments (0 with one segment)
     drift_uncertainty: float  # bound on |drift - true drift|
 
@@ -653,7 +659,7 @@ def _coarse_candidates(
     Each segment (the loudest ``coarse_segment_s`` in each of up to ``coarse_segments``
     equal parts of the take) is correlated (normalized, on high-passed envelopes) with
     every position on the whole tape; the ``coarse_candidates`` best-separated peaks are
-    returned, best first, for the waveform check in :func:`_verify`.
+    returned, best first, for the waveform check in :func:`_check_candidate`.
     """
     rc = params.coarse_rate_hz
     nv, nd = vd.shape[0], dd.shape[0]
@@ -699,40 +705,113 @@ def _coarse_candidates(
     return out
 
 
-def _verify(
+@dataclass(frozen=True)
+class _Check:
+    lag_s: float  # refined lag t_dat - t_video at the reference time
+    drift: float  # drift of the best hypothesis
+    psr: float  # peak-to-sidelobe ratio of the drift-scanned coherent sum
+
+
+def _pick_windows(
+    video: _Video, rate_hz: int, span_s: tuple[float, float], n: int, n_win: int
+) -> list[int]:
+    """The ``n`` loudest windows inside the video span ``span_s`` (s).
+
+    When the span holds fewer than ``n`` kept windows (a long take's thinned windows),
+    the ``n`` loudest of the ``2 n`` nearest to its centre.
+    """
+    keys = sorted(video.windows)
+    lo, hi = span_s
+    inside = [
+        k
+        for k in keys
+        if k * video.hop >= lo * rate_hz and k * video.hop + n_win <= hi * rate_hz
+    ]
+    if len(inside) < n:
+        t_c = (lo + hi) / 2
+        near = sorted(keys, key=lambda k: abs((k * video.hop + n_win / 2) / rate_hz - t_c))
+        inside = near[: 2 * n]
+    loud = sorted(inside, key=lambda k: -float(np.dot(video.windows[k], video.windows[k])))
+    return sorted(loud[:n])
+
+
+def _check_candidate(
     video: _Video,
     dat: AudioSource,
     rate_hz: int,
     params: SyncParams,
-    s0_s: float,
-    seg_s: float,
-    lags: Sequence[float],
-) -> list[float]:
-    """Score each candidate lag of a segment by waveform GCC-PHAT of its loudest windows.
+    keys: Sequence[int],
+    t_c: float,
+    lag_s: float,
+) -> _Check:
+    """Test a candidate lag ``lag_s`` (at video time ``t_c``) by waveform GCC-PHAT.
 
-    The score is the median peak-to-sidelobe ratio of up to ``verify_windows`` windows
-    inside the segment, searched +-(10 ms + drift across half the segment) around the
-    candidate: about 1 where the candidate is wrong, well above where it is right.
+    Each window in ``keys`` is cut into ``_SUBWINDOWS`` sub-windows, each correlated
+    (GCC-PHAT) with the DAT around the candidate, +-(50 ms + the largest drift over the
+    distance). For every drift hypothesis on a grid fine enough that no sub-window is more
+    than 1.5 samples off, the sub-window correlations are shifted by the drift and summed:
+    a coherent integration over all the windows that a drift would otherwise smear (a
+    100 ppm drift moves the lag 0.2 ms within one 2 s window). The best (lag, drift)
+    pair is returned with the peak-to-sidelobe ratio of the sum over lags (maximised
+    over drift): about 1 for a wrong candidate, clearly more for the right one.
     """
     n_win = round(params.window_s * rate_hz)
-    inside = [
-        k
-        for k in sorted(video.windows)
-        if k * video.hop >= s0_s * rate_hz
-        and k * video.hop + n_win <= (s0_s + seg_s) * rate_hz
-    ]
-    if not inside:
-        inside = sorted(video.windows)[:1]
-    loud = sorted(inside, key=lambda k: -float(np.dot(video.windows[k], video.windows[k])))
-    keys = sorted(loud[: params.verify_windows])
-    h = 2 * _COARSE_TOL_S + params.max_drift_ppm * 1e-6 * seg_s / 2
-    scores = []
-    for lag in lags:
-        wl = _measure_windows(
-            video, dat, rate_hz, _Model(lag, 0.0), keys, [h] * len(keys), params, 0
-        )
-        scores.append(float(np.median([w.psr if w.inside else 0.0 for w in wl])))
-    return scores
+    n_sub = n_win // _SUBWINDOWS
+    maxd = params.max_drift_ppm * 1e-6
+    t_subs = []
+    for k in keys:
+        for m in range(_SUBWINDOWS):
+            t_subs.append((k * video.hop + m * n_sub + n_sub / 2) / rate_hz)
+    t_rel = np.array(t_subs) - t_c
+    span = float(np.max(np.abs(t_rel))) if t_rel.size else 0.0
+    h = round((0.05 + maxd * span) * rate_hz)
+    weight_cache: dict[int, np.ndarray] = {}
+    corr = np.zeros((t_rel.shape[0], 2 * h + 1))
+    row = 0
+    for k in keys:
+        v = video.windows[k].astype(np.float64)
+        v0 = k * video.hop
+        j_nom = (v0 / rate_hz + lag_s) * rate_hz  # DAT sample of v0 at the candidate
+        j0 = math.floor(j_nom) - h - 1
+        j1 = j0 + n_win + 2 * h + 3
+        seg = np.zeros(j1 - j0)
+        lo, hi = max(j0, 0), min(j1, dat.n_frames)
+        if hi > lo:
+            seg[lo - j0 : hi - j0] = _mono(dat.read(lo, hi), params.dat_channel)
+        n_fft = sfft.next_fast_len(seg.shape[0], real=True)
+        if n_fft not in weight_cache:
+            weight_cache[n_fft] = _band_weight(n_fft, rate_hz, params.band_hz)
+        spec = sfft.rfft(seg, n_fft)
+        base = round(j_nom) - j0  # lag index of "exactly the candidate" for sample 0
+        for m in range(_SUBWINDOWS):
+            sub = np.zeros(n_fft)
+            sub[m * n_sub : (m + 1) * n_sub] = v[m * n_sub : (m + 1) * n_sub]
+            sub[m * n_sub : (m + 1) * n_sub] *= np.hanning(n_sub)
+            c = _gcc_phat(spec, sub, n_fft, weight_cache[n_fft], params.phat_beta)
+            corr[row] = c[base - h : base + h + 1]
+            row += 1
+    step = 3.0 / (rate_hz * max(span, 1e-3))  # 1.5 samples at the farthest sub-window
+    n_d = int(np.ceil(maxd / step))
+    drifts = np.arange(-n_d, n_d + 1) * step
+    max_shift = int(np.max(np.abs(np.round(drifts[-1] * t_rel * rate_hz)))) if span else 0
+    lim = h - max_shift
+    best = np.full(2 * lim + 1, -np.inf)
+    best_d = np.zeros(2 * lim + 1)
+    for d in drifts:
+        shifts = np.round(d * t_rel * rate_hz).astype(int)
+        total = np.zeros(2 * lim + 1)
+        for r, sh in enumerate(shifts):
+            total += corr[r, h + sh - lim : h + sh + lim + 1]
+        total = np.abs(total)  # either polarity (it is common to all sub-windows)
+        better = total > best
+        best[better] = total[better]
+        best_d[better] = d
+    i = int(np.argmax(best))
+    excl = round(1e-3 * rate_hz)
+    side = best.copy()
+    side[max(0, i - excl) : i + excl + 1] = -np.inf
+    psr = float(best[i] / side.max()) if np.isfinite(side).any() and side.max() > 0 else 0.0
+    return _Check(lag_s + (i - lim) / rate_hz, float(best_d[i]), psr)
 
 
 def _coarse(
@@ -747,39 +826,46 @@ def _coarse(
     """Locate the take on the whole tape (see the module docstring) or refuse."""
     rc = params.coarse_rate_hz
     ls = min(round(params.coarse_segment_s * rc), video.envelope.shape[0])
-    t_seg, lag_seg, score, ratio = [], [], [], []
+    n_win = round(params.window_s * rate_hz)
+    t_seg, checks, ratio = [], [], []
     for s0, lags in _coarse_candidates(video.envelope, dd, params, take, dat_name):
-        sc = _verify(video, dat, rate_hz, params, s0 / rc, ls / rc, lags)
-        if not sc:
+        t_c = (s0 + ls / 2) / rc
+        span = (s0 / rc, (s0 + ls) / rc)
+        keys = _pick_windows(video, rate_hz, span, params.verify_windows, n_win)
+        found = [_check_candidate(video, dat, rate_hz, params, keys, t_c, g) for g in lags]
+        if not found:
             continue
-        order = np.argsort(sc)[::-1]
-        best, second = sc[order[0]], (sc[order[1]] if len(sc) > 1 else 1.0)
-        t_seg.append((s0 + ls / 2) / rc)
-        lag_seg.append(lags[order[0]])
-        score.append(best)
-        ratio.append(best / max(second, 1.0))
-    t_a, lags_a, score_a, ratio_a = map(np.array, (t_seg, lag_seg, score, ratio))
-    ok = (score_a >= params.min_window_psr) & (ratio_a >= params.min_coarse_psr)
+        order = sorted(range(len(found)), key=lambda i: -found[i].psr)
+        first = found[order[0]]
+        second = found[order[1]].psr if len(order) > 1 else 1.0
+        t_seg.append(t_c)
+        checks.append(first)
+        ratio.append(first.psr / max(second, 1.0))
+    t_a = np.array(t_seg)
+    lags_a = np.array([c.lag_s for c in checks])
+    score_a = np.array([c.psr for c in checks])
+    ratio_a = np.array(ratio)
+    ok = (score_a >= params.min_verify_psr) & (ratio_a >= params.min_coarse_psr)
     if not ok.any():
-        best_score = float(score_a.max()) if score_a.size else 0.0
+        i = int(np.argmax(score_a)) if score_a.size else -1
+        got = f"{score_a[i]:.2f} ({ratio_a[i]:.2f}x the runner-up)" if i >= 0 else "none"
         raise _refuse(
-            "no clear match anywhere on the tape (best candidate's window peak-to-sidelobe "
-            f"ratio {best_score:.2f}, need {params.min_window_psr} and "
-            f"{params.min_coarse_psr}x the runner-up): the tape does not seem to contain "
-            "this take",
+            "no clear match anywhere on the tape: the best position's waveform "
+            f"peak-to-sidelobe ratio is {got}, need {params.min_verify_psr} and "
+            f"{params.min_coarse_psr}x; the tape does not seem to contain this take",
             take,
             dat_name,
         )
     best = int(np.argmax(np.where(ok, score_a, -np.inf)))
     maxd = params.max_drift_ppm * 1e-6
-    tol = maxd * np.abs(t_a - t_a[best]) + 4 * _COARSE_TOL_S
+    tol = maxd * np.abs(t_a - t_a[best]) + _COARSE_TOL_S
     agree = np.abs(lags_a - lags_a[best]) <= tol
     if np.any(ok & ~agree):
         raise _refuse(
-            "ambiguous coarse match: segments of the take centred at "
+            "ambiguous match: parts of the take at "
             + ", ".join(f"{t:.1f} s" for t in t_a[ok])
-            + " place it at DAT lags "
-            + ", ".join(f"{x:.3f} s" for x in lags_a[ok])
+            + " lie at DAT lags "
+            + ", ".join(f"{x:.4f} s" for x in lags_a[ok])
             + ", which no plausible clock drift explains",
             take,
             dat_name,
@@ -789,10 +875,11 @@ def _coarse(
     if span >= 10.0:
         drift = float(np.clip(np.polyfit(t_ok, lag_ok, 1)[0], -maxd, maxd))
         unc = min(maxd, 2 * _COARSE_TOL_S / span)
-    else:
-        drift, unc = 0.0, maxd
+    else:  # one place: the drift hypothesis that summed best, to a grid step or so
+        drift = checks[best].drift
+        unc = min(maxd, 20e-6)
     best_ok = int(np.flatnonzero(ok).tolist().index(best))
-    return _Coarse(t_ok, lag_ok, best_ok, float(ratio_a[best]), drift, unc)
+    return _Coarse(t_ok, lag_ok, best_ok, float(score_a[best]), drift, unc)
 
 
 @dataclass(frozen=True)
