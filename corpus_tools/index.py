@@ -147,12 +147,6 @@ def check_record(record: Mapping[str, Any], *, where: str, path: Any = None) -> 
             why = _check_value(key, record[key], _DECLARED[key])
             if why:
                 raise CorpusError(why, path=path, item=uid)
-        elif isinstance(record[key], dict | list):
-            raise CorpusError(
-                f"{key} must be a scalar, got a JSON {type(record[key]).__name__}",
-                path=path,
-                item=uid,
-            )
 
 
 def load_records(paths: Iterable[str | os.PathLike[str]]) -> list[dict[str, Any]]:
@@ -233,7 +227,7 @@ def merge_records(records: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, A
         uid = record["utterance_id"]
         row = merged.setdefault(uid, {})
         for key in sorted(record):
-            value = record[key]
+            value = _scalar(record[key])
             if key in row and row[key] != value and not _both_nan(row[key], value):
                 raise CorpusError(
                     f"records disagree on {key}: {row[key]!r} and {value!r}", item=uid
@@ -252,6 +246,17 @@ def merge_records(records: Iterable[Mapping[str, Any]]) -> dict[str, dict[str, A
                 item=uid,
             )
     return merged
+
+
+def _scalar(value: Any) -> Any:
+    """A nested value (``invalid_reasons``: counts per reason) becomes compact JSON text.
+
+    The index stays one flat table that pandas and DuckDB read directly; DuckDB's
+    ``json_extract`` or ``json.loads`` recovers the structure.
+    """
+    if isinstance(value, dict | list):
+        return json.dumps(value, sort_keys=True, separators=(",", ":"))
+    return value
 
 
 def _both_nan(a: Any, b: Any) -> bool:

@@ -198,3 +198,14 @@ def test_parquet_is_deterministic_plain_and_prunable(tmp_path):
     assert not isinstance(df["utterance_id"].dtype, pd.CategoricalDtype)
     assert df["utterance_id"].is_monotonic_increasing
     assert df["n_video_frames"].dtype == "int32"
+
+
+def test_nested_record_values_become_json_text():
+    uid = "F01-full-a01"
+    records = [
+        seg_record("F01", "full", "a01"),
+        {**norm_record(uid), "invalid_reasons": {"too_few_refs": 3, "ok": 1}},
+    ]
+    table = build_utterance_index(records)
+    (text,) = table.column("invalid_reasons").to_pylist()
+    assert json.loads(text) == {"ok": 1, "too_few_refs": 3}
