@@ -26,6 +26,7 @@ COMMANDS = (
     "normalize",
     "facemap",
     "reference",
+    "qc",
     "release",
     "verify",
     "diff",

@@ -15,6 +15,8 @@ rule facemap_figure:
         ),
     log:
         "logs/{speaker}/{pattern}/facemap_figure.log",
+    benchmark:
+        "results/benchmarks/{speaker}/{pattern}/facemap_figure.tsv"
     threads: 1
     resources:
         mem_mb=1000,
@@ -45,6 +47,8 @@ for _sid, _pat, _take in TAKES:
             records=f"results/{_sid}/{_pat}/records/{_take}.facemap.json",
         log:
             f"logs/{_sid}/{_pat}/facemap/{_take}.log",
+        benchmark:
+            f"results/benchmarks/{_sid}/{_pat}/facemap/{_take}.tsv"
         threads: 1
         resources:
             mem_mb=3000,

@@ -11,6 +11,8 @@ rule reference:
         "results/{speaker}/{pattern}/reference.json",
     log:
         "logs/{speaker}/{pattern}/reference.log",
+    benchmark:
+        "results/benchmarks/{speaker}/{pattern}/reference.tsv"
     threads: 1
     resources:
         mem_mb=3000,
@@ -41,6 +43,8 @@ for _sid, _pat, _take in TAKES:
             records=f"results/{_sid}/{_pat}/records/{_take}.normalize.json",
         log:
             f"logs/{_sid}/{_pat}/normalize/{_take}.log",
+        benchmark:
+            f"results/benchmarks/{_sid}/{_pat}/normalize/{_take}.tsv"
         threads: 1
         resources:
             mem_mb=3000,

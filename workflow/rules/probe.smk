@@ -16,6 +16,8 @@ rule probe:
         "results/{speaker}/{pattern}/probe/{take}.json",
     log:
         "logs/{speaker}/{pattern}/probe/{take}.log",
+    benchmark:
+        "results/benchmarks/{speaker}/{pattern}/probe/{take}.tsv"
     threads: 1
     resources:
         mem_mb=3000,

@@ -13,6 +13,8 @@ rule release:
         release_receipt(),
     log:
         f"logs/release/{RELEASE_NAME}.log",
+    benchmark:
+        f"results/benchmarks/release/{RELEASE_NAME}.tsv"
     threads: 1
     resources:
         mem_mb=2000,

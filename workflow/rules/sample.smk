@@ -14,6 +14,8 @@ for _sid, _spk in SPEAKERS.items():
             truth=f"{_spk['raw']}/truth/session.json",
         log:
             f"logs/sample/{_sid}.log",
+        benchmark:
+            f"results/benchmarks/sample/{_sid}.tsv"
         threads: 1
         resources:
             mem_mb=2000,

@@ -25,6 +25,8 @@ rule plan:
         ),
     log:
         "logs/{speaker}/{pattern}/plan.log",
+    benchmark:
+        "results/benchmarks/{speaker}/{pattern}/plan.tsv"
     threads: 1
     resources:
         mem_mb=1000,
@@ -57,6 +59,8 @@ for _sid, _pat, _take in TAKES:
             records=f"results/{_sid}/{_pat}/records/{_take}.segment.json",
         log:
             f"logs/{_sid}/{_pat}/segment/{_take}.log",
+        benchmark:
+            f"results/benchmarks/{_sid}/{_pat}/segment/{_take}.tsv"
         threads: 1
         resources:
             mem_mb=800,

@@ -17,6 +17,8 @@ rule sync:
         ),
     log:
         "logs/{speaker}/{pattern}/sync/{take}.log",
+    benchmark:
+        "results/benchmarks/{speaker}/{pattern}/sync/{take}.tsv"
     threads: 1
     resources:
         mem_mb=1500,
