@@ -22,7 +22,7 @@ def repo_root() -> Path:
 
 @pytest.fixture(scope="session")
 def shared_testdata() -> Path:
-    """``../shared/testdata`` beside the repository (or $CORPUS_TESTDATA); skip if absent."""
+    """``../shared/testdata`` beside the repo (or $CORPUS_TESTDATA); skip if absent."""
     env = os.environ.get("CORPUS_TESTDATA")
     path = Path(env) if env else REPO.parent / "shared" / "testdata"
     if not path.is_dir():

@@ -75,7 +75,7 @@ def test_template_head_frame(layout):
 
 def test_layout_errors_name_file_and_line(tmp_path, repo_root):
     text = (repo_root / "config/layouts/atr137.tsv").read_text().splitlines()
-    bad = text[:5] + [text[5].replace("\tface\t", "\tfase\t")] + text[6:]
+    bad = [*text[:5], text[5].replace("\tface\t", "\tfase\t"), *text[6:]]
     path = tmp_path / "bad.tsv"
     path.write_text("\n".join(bad) + "\n")
     with pytest.raises(CorpusError, match=r"bad.tsv: line 6: .*role 'fase'"):

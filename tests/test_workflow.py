@@ -27,7 +27,9 @@ def test_dry_run_plans_jobs_per_take(tmp_path):
     takes = {
         (p, line.split("\t")[0])
         for p in ("full", "half", "forehead")
-        for line in (work / "config/sample/SAMPLE" / p / "takes.tsv").read_text().splitlines()[1:]
+        for line in (work / "config/sample/SAMPLE" / p / "takes.tsv")
+        .read_text()
+        .splitlines()[1:]
     }
     assert len(takes) >= 6
     for pattern, take in takes:
