@@ -6,12 +6,18 @@ modelled as ``t_dat = offset_s + (1 + drift) * t_video`` with ``drift = drift_pp
 maximum of one cross-correlation; with tens of ppm of drift that single lag is wrong by
 tens of milliseconds at the far end of a long take. Here:
 
-1. **Coarse lag.** Both signals are low-passed and decimated while streaming (to
-   ``coarse_rate_hz``, 2 kHz by default); up to three 30-s segments of the take (the
-   loudest in each third) are GCC-PHAT-correlated against the *whole* decimated tape, so a
-   take may start anywhere in it. Each segment's peak must stand clear of every other
-   lag (peak-to-sidelobe ratio) and the segments must agree with one clock line, or the
-   take is refused: the tape does not contain it, or the match is ambiguous.
+1. **Coarse position.** While streaming, both signals are band-passed, squared, low-passed
+   and decimated to a speech envelope (``coarse_rate_hz``, 1 kHz). Up to three 20-s
+   segments of the take (the loudest in each third) are correlated (normalized, slow
+   on/off pattern removed) against every position of the *whole* tape, so a take may
+   start anywhere in it; an envelope is blind to the microphones' colour and phase and
+   survives the drift's smear over 20 s. Its best few peaks per segment are candidates,
+   each checked on the waveform: GCC-PHAT of the segment's loudest windows cut into
+   sub-windows, summed coherently along every drift hypothesis up to ``max_drift_ppm``
+   (so a 100 ppm drift does not smear it). The right position stands out (peak-to-
+   sidelobe ratio ``min_verify_psr``, ``min_coarse_psr`` times the runner-up) and gives
+   a lag to a sample and a first drift; the segments must agree on one clock line. Else
+   the take is refused: the tape does not contain it, or the match is ambiguous.
 2. **Window lags.** In windows along the take (``window_s`` long every ``hop_s``), the DAT
    around the predicted position is read at full rate, resampled onto the video clock at
    the current drift estimate (soxr, so the peak does not smear) and correlated with the
@@ -28,12 +34,12 @@ tens of milliseconds at the far end of a long take. Here:
    above ``max_residual_ms``, an implausible drift, or a take that runs off the tape raise
    :class:`SyncRefusedError` naming the take and the tape: never a silent wrong answer.
 
-Memory. The video is streamed once: the decimated signal (8 kB per second at 2 kHz) and
-the full-rate windows are kept; when there would be more than ``max_windows`` windows the
-hop doubles and every other window is dropped, so a 60-minute take keeps at most
-``max_windows * window_s`` seconds of full-rate audio. The DAT is streamed once for its
-decimated copy and then only the windows are read. Peak memory is a few hundred MB for a
-60-minute take against a 70-minute tape, dominated by the coarse FFT (complex64).
+Memory. The video is streamed once: its envelope (4 kB per second) and the full-rate
+windows are kept; when there would be more than ``max_windows`` windows the hop doubles
+and every other window is dropped, so any take keeps at most ``max_windows * window_s``
+seconds of full-rate audio (about 200 MB). The DAT is streamed once for its envelope and
+then only the windows are read. The coarse correlation against the whole tape works on
+the envelopes (a 70-minute tape is 4.2 M samples).
 
 Channels. DV audio is the mean of its two channels (both are the camera mic); the DAT's
 channel 0 (overhead cardioid, the one that hears the room like the camera does) is used
@@ -363,7 +369,7 @@ class _StreamFIR:
         v0 = self.m_next * self.q + self.c - (self.pos - x.shape[0])
         out = conv[v0 : v0 + (m_avail - self.m_next - 1) * self.q + 1 : self.q]
         self.m_next = m_avail
-        return out.astype(np.float32, copy=False)
+        return np.array(out, dtype=np.float32)  # a copy: a view would pin the block
 
     def finish(self) -> np.ndarray:
         """The outputs that needed samples past the end (zeros there)."""
@@ -371,12 +377,16 @@ class _StreamFIR:
 
 
 class _Envelope:
-    """Band-passed, squared, low-passed and decimated speech energy, block by block.
+    """Speech envelope for the coarse pass, computed block by block.
 
-    The coarse pass correlates these envelopes rather than waveforms: an envelope does not
-    care about the two microphones' colour or phase, and (low-passed at ``cutoff_hz``)
-    it stays coherent over a 20 s segment even when the lag drifts by several
-    milliseconds across it, where a waveform correlation would cancel itself.
+    Band-pass (``band_hz``), square, low-pass at ``coarse_cutoff_hz`` and decimate to
+    ``coarse_rate_hz``, take the square root (amplitude: loud syllables should not
+    dominate), and high-pass at 3 Hz: items and pauses alternate in much the same way
+    everywhere on a tape, the syllables and finer detail tell one place from another.
+    The coarse pass correlates these rather than waveforms: an envelope does not care about
+    the two microphones' colour or phase, and it stays coherent over a 20 s segment even
+    when the lag drifts by milliseconds across it, where a waveform correlation would
+    cancel itself. All filters are linear-phase FIRs, centred (no delay).
     """
 
     def __init__(self, rate_hz: int, params: SyncParams) -> None:
@@ -387,21 +397,28 @@ class _Envelope:
         lp = signal.firwin(
             8 * q + 1, params.coarse_cutoff_hz, fs=rate_hz, window=("kaiser", 8.0)
         )
+        rc = params.coarse_rate_hz
+        hp = signal.firwin(int(2 * rc) | 1, 3.0, pass_zero=False, fs=rc)
         self.band = _StreamFIR(bp)
         self.low = _StreamFIR(lp, q)
+        self.high = _StreamFIR(hp)
         self.out: list[np.ndarray] = []
+
+    def _stage2(self, energy: np.ndarray, *, last: bool = False) -> None:
+        amp = np.sqrt(np.maximum(energy, 0.0))
+        self.out.append(self.high.feed(amp))
+        if last:
+            self.out.append(self.high.finish())
 
     def feed(self, x: np.ndarray) -> None:
         y = self.band.feed(x)
-        self.out.append(self.low.feed(y * y))
+        self._stage2(self.low.feed(y * y))
 
     def finish(self) -> np.ndarray:
         y = self.band.finish()
-        self.out.append(self.low.feed(y * y))
-        self.out.append(self.low.finish())
-        env = np.concatenate(self.out)
-        # amplitude, not energy: loud syllables should not dominate the correlation
-        return np.sqrt(np.maximum(env, 0.0))
+        self._stage2(self.low.feed(y * y))
+        self._stage2(self.low.finish(), last=True)
+        return np.concatenate(self.out)
 
 
 class _Windows:
@@ -616,39 +633,44 @@ def _refuse(msg: str, take: str, dat_name: str) -> SyncRefusedError:
     return SyncRefusedError(msg, item=f"take {take!r} against DAT tape {dat_name!r}")
 
 
-def _ncc(
-    dspec: np.ndarray,
-    d_cum: tuple[np.ndarray, np.ndarray],
-    v: np.ndarray,
-    n_fft: int,
-    nd: int,
-) -> np.ndarray:
+def _local_std(d: np.ndarray, ls: int) -> np.ndarray:
+    """Standard deviation (times sqrt(ls)) of every ``ls``-long stretch of ``d``.
+
+    ``out[tau]`` is the norm of ``d[tau : tau + ls]`` minus its mean, the normaliser of a
+    correlation coefficient; float64 cumulative sums, computed in place to spare memory.
+    """
+    d64 = d.astype(np.float64)
+    s1 = np.concatenate([[0.0], np.cumsum(d64)])
+    d64 *= d64
+    s2 = np.concatenate([[0.0], np.cumsum(d64)])
+    del d64
+    e2 = s2[ls:] - s2[:-ls]
+    del s2
+    e1 = s1[ls:] - s1[:-ls]
+    del s1
+    e1 *= e1
+    e1 /= ls
+    e2 -= e1
+    del e1
+    np.maximum(e2, 0.0, out=e2)
+    return np.sqrt(e2, out=e2)
+
+
+def _ncc(dspec: np.ndarray, local_std: np.ndarray, v: np.ndarray, n_fft: int) -> np.ndarray:
     """Normalized cross-correlation of ``v`` against every full overlap with the tape.
 
     ``out[tau]`` is the correlation coefficient of ``v`` and ``d[tau : tau + len(v)]``
-    for ``tau`` in ``[0, nd - len(v)]``.
+    for ``tau`` in ``[0, nd - len(v)]`` (``dspec``: the tape's rfft, ``local_std`` from
+    :func:`_local_std`).
     """
-    ls = v.shape[0]
     v = v.astype(np.float64) - v.mean()
     vn = float(np.sqrt(np.sum(v * v)))
     c = sfft.irfft(dspec * np.conj(sfft.rfft(v.astype(np.float32), n_fft)), n_fft)
-    c = c[: nd - ls + 1].astype(np.float64)
-    s1, s2 = d_cum
-    e1 = s1[ls:] - s1[:-ls]
-    e2 = s2[ls:] - s2[:-ls]
-    den = vn * np.sqrt(np.maximum(e2 - e1 * e1 / ls, 0.0))
-    ok = den > 1e-9 * max(float(den.max()), 1e-300)
-    return np.divide(c, den, out=np.zeros_like(c), where=ok)
-
-
-def _highpass_envelope(env: np.ndarray, rate_hz: int) -> np.ndarray:
-    """Remove the envelope's slow on/off pattern (< 3 Hz, zero phase).
-
-    Items and pauses alternate in much the same way everywhere on a tape; the syllables
-    and finer detail are what tell one place from another.
-    """
-    sos = signal.butter(2, 3.0, "highpass", fs=rate_hz, output="sos")
-    return signal.sosfiltfilt(sos, env.astype(np.float64)).astype(np.float32)
+    c = c[: local_std.shape[0]].astype(np.float64)
+    ok = local_std > 1e-9 * max(float(local_std.max()), 1e-300)
+    np.divide(c, vn * local_std, out=c, where=ok)
+    c[~ok] = 0.0
+    return c
 
 
 def _coarse_candidates(
@@ -657,7 +679,7 @@ def _coarse_candidates(
     """Per coarse segment: its start (envelope samples) and candidate lags (s).
 
     Each segment (the loudest ``coarse_segment_s`` in each of up to ``coarse_segments``
-    equal parts of the take) is correlated (normalized, on high-passed envelopes) with
+    equal parts of the take) is correlated (normalized, on the envelopes) with
     every position on the whole tape; the ``coarse_candidates`` best-separated peaks are
     returned, best first, for the waveform check in :func:`_check_candidate`.
     """
@@ -671,8 +693,6 @@ def _coarse_candidates(
             take,
             dat_name,
         )
-    vd = _highpass_envelope(vd, rc)
-    dd = _highpass_envelope(dd, rc)
     n_seg = max(1, min(params.coarse_segments, nv // ls))
     energy = np.concatenate([[0.0], np.cumsum(vd.astype(np.float64) ** 2)])
     starts = []
@@ -684,16 +704,11 @@ def _coarse_candidates(
         starts.append(int(cand[int(np.argmax(e))]))
     n_fft = sfft.next_fast_len(nd + ls, real=True)
     dspec = sfft.rfft(dd, n_fft)
-    d64 = dd.astype(np.float64)
-    d_cum = (
-        np.concatenate([[0.0], np.cumsum(d64)]),
-        np.concatenate([[0.0], np.cumsum(d64 * d64)]),
-    )
-    del d64
+    local_std = _local_std(dd, ls)
     excl = round(0.1 * rc)
     out = []
     for s0 in starts:
-        c = _ncc(dspec, d_cum, vd[s0 : s0 + ls], n_fft, nd)
+        c = _ncc(dspec, local_std, vd[s0 : s0 + ls], n_fft)
         lags = []
         for _ in range(params.coarse_candidates):
             i = int(np.argmax(c))
