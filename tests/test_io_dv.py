@@ -334,3 +334,64 @@ def test_avi_refused_and_extracted(tmp_path, take):
     out = tmp_path / "extracted.dv"
     dv.extract_dv_from_avi(avi, out)
     assert out.read_bytes() == src.read_bytes()
+
+
+# ------------------------------------------------------------------- longer, edge cases
+
+
+def test_take_longer_than_40_s(tmp_path):
+    """ffmpeg's DV muxer aborted at frame 1,199 with 4096-sample audio packets."""
+    n = 1300
+    path = tmp_path / "long.dv"
+    rng = np.random.default_rng(7)
+    audio = rng.integers(-32767, 32767, (audio_samples_for_frames(n), 2), endpoint=True)
+    audio = audio.astype(np.int16)
+    picture = dv.render_test_pattern(0)
+    dv.write_dv(path, (picture for _ in range(n)), audio, "00:09:59;00", n_frames=n)
+    info = dv.probe_dv(path)
+    assert info.n_frames == n and info.discontinuities == ()
+    assert info.last_timecode == format_timecode(parse_timecode("00:09:59;00") + n - 1)
+    tail = dv.read_dv_audio(path, n - 40, 40)
+    s0 = audio_samples_for_frames(n - 40)
+    stored = dv.muxer_audio_samples(n) - s0
+    np.testing.assert_array_equal(tail[:stored], audio[s0 : s0 + stored])
+    total = sum(b.shape[0] for b in dv.iter_dv_audio(path, 48000))
+    assert total == audio_samples_for_frames(n)
+
+
+def test_cut_starting_mid_cycle_has_more_samples_than_the_rule(tmp_path, take):
+    """Frames 1-4 carry 4 x 1602 = 6408 samples; the rule gives 4 frames 6406."""
+    src, audio = take
+    dst = tmp_path / "clip.dv"
+    dv.cut_dv(src, dst, 1, 4)
+    assert dv.read_frame_audio_samples(dst).tolist() == [1602] * 4
+    got = dv.read_dv_audio(dst)
+    assert got.shape == (audio_samples_for_frames(4), 2) == (6406, 2)
+    np.testing.assert_array_equal(got, np.maximum(audio[1600 : 1600 + 6406], -32767))
+    blocks = list(dv.iter_dv_audio(dst, 1000))
+    np.testing.assert_array_equal(np.concatenate(blocks), got)
+
+
+def test_iter_audio_can_stop_early(take):
+    path, _ = take
+    it = dv.iter_dv_audio(path, 1000)
+    first = next(it)
+    it.close()  # kills ffmpeg; must not hang
+    np.testing.assert_array_equal(first, dv.read_dv_audio(path)[:1000])
+
+
+def test_refuses_audio_other_than_48k(tmp_path, take):
+    """ffmpeg writes only 48 kHz NTSC DV: mark the audio as 32 kHz in the AAUX packs."""
+    data = np.fromfile(take[0], np.uint8).reshape(N, dv.DV_FRAME_BYTES)
+    seq = np.arange(10)[:, None] * 12_000
+    offs = (seq + (6 + 16 * np.arange(9))[None, :] * 80 + 3).ravel()
+    is_as = data[:, offs] == 0x50
+    assert is_as.sum(axis=1).min() >= 1
+    rows, cols = np.nonzero(is_as)
+    at = offs[cols] + 4
+    data[rows, at] = (data[rows, at] & 0xC7) | (2 << 3)  # SMP = 2: 32 kHz
+    path = tmp_path / "32k.dv"
+    data.tofile(path)
+    assert dv.probe_dv(path).audio_rate_hz == 32000
+    with pytest.raises(CorpusError, match="DV audio is 32000 Hz"):
+        dv.read_dv_audio(path)

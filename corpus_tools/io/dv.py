@@ -28,7 +28,7 @@ import functools
 import os
 import subprocess
 import tempfile
-import wave
+import threading
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -354,30 +354,29 @@ def iter_dv_audio(path: str | os.PathLike[str], block_samples: int) -> Iterator[
     with tempfile.TemporaryFile() as err:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, env=_ffmpeg_env())
         assert proc.stdout is not None
-        sent = 0
-        pending = b""
+        sent = 0  # samples yielded
+        buf = bytearray()
         try:
-            while sent < wanted:
-                chunk = proc.stdout.read(block_bytes - len(pending))
-                if not chunk:
-                    break
-                pending += chunk
-                if len(pending) < block_bytes:
-                    continue
-                block = np.frombuffer(pending, "<i2").reshape(-1, AUDIO_CHANNELS)
-                block = block[: wanted - sent]
-                sent += block.shape[0]
-                pending = b""
-                yield block
-            rc = proc.wait()
-            if rc != 0:
+            while chunk := proc.stdout.read(block_bytes):
+                if sent >= wanted:
+                    continue  # keep draining so that ffmpeg can exit
+                buf += chunk
+                while len(buf) >= block_bytes and sent < wanted:
+                    block = np.frombuffer(bytes(buf[:block_bytes]), "<i2")
+                    block = block.reshape(-1, AUDIO_CHANNELS)[: wanted - sent]
+                    del buf[:block_bytes]
+                    sent += block.shape[0]
+                    yield block
+            if proc.wait() != 0:
                 err.seek(0)
                 raise CorpusError(
                     "ffmpeg could not decode the DV audio: "
                     + err.read().decode(errors="replace").strip()[-500:],
                     path=dif.path,
                 )
-            tail = np.frombuffer(pending, "<i2").reshape(-1, AUDIO_CHANNELS)
+            whole = len(buf) - len(buf) % _BYTES_PER_SAMPLE
+            tail = np.frombuffer(bytes(buf[:whole]), "<i2").reshape(-1, AUDIO_CHANNELS)
+            tail = tail[: max(wanted - sent, 0)]
             got = sent + tail.shape[0]
             if got < min(decoded, wanted):
                 raise CorpusError(
@@ -385,12 +384,10 @@ def iter_dv_audio(path: str | os.PathLike[str], block_samples: int) -> Iterator[
                     f"{decoded}",
                     path=dif.path,
                 )
-            pad = np.zeros((max(wanted - got, 0), AUDIO_CHANNELS), np.int16)
-            rest = np.concatenate([tail[: wanted - sent], pad])
-            while rest.shape[0]:
-                block, rest = rest[:block_samples], rest[block_samples:]
-                sent += block.shape[0]
-                yield block
+            pad = np.zeros((wanted - got, AUDIO_CHANNELS), np.int16)
+            rest = np.concatenate([tail, pad])
+            for i in range(0, rest.shape[0], block_samples):
+                yield rest[i : i + block_samples]
         finally:
             if proc.poll() is None:
                 proc.kill()
@@ -449,29 +446,24 @@ def cut_dv(
 # --------------------------------------------------------------------------- writing
 
 
-def _write_wav(path: Path, audio: np.ndarray, n_samples: int) -> None:
-    """Write exactly ``n_samples`` stereo int16 samples: ``audio`` then zero padding."""
-    with wave.open(str(path), "wb") as w:
-        w.setnchannels(AUDIO_CHANNELS)
-        w.setsampwidth(2)
-        w.setframerate(AUDIO_RATE_HZ)
-        use = audio[:n_samples]
-        step = 1 << 20
-        for i in range(0, use.shape[0], step):
-            # -32768 (0x8000) is DV's "invalid sample" code, decoded as 0: store -32767.
-            part = np.maximum(use[i : i + step], -32767).astype("<i2")
-            w.writeframesraw(part.tobytes())
-        pad = n_samples - use.shape[0]
-        if pad > 0:
-            w.writeframesraw(bytes(pad * _BYTES_PER_SAMPLE))
+def _audio_block(audio: np.ndarray, lo: int, hi: int) -> bytes:
+    """Samples ``[lo, hi)`` of ``audio`` as little-endian bytes, zeros past its end.
+
+    -32768 (0x8000) is DV's "invalid sample" code, which decoders turn into 0, so it is
+    stored as -32767.
+    """
+    part = np.maximum(audio[lo:hi], -32767).astype("<i2")
+    pad = (hi - lo) - part.shape[0]
+    return part.tobytes() + bytes(max(pad, 0) * _BYTES_PER_SAMPLE)
 
 
 def _encode_cmd(
-    out: Path, wav: Path, start_timecode: str, recorded_at: datetime | None
+    out: Path, audio_fd: int, start_timecode: str, recorded_at: datetime | None
 ) -> list[str]:
     cmd = [
         _ffmpeg(),
         "-hide_banner",
+        "-nostdin",
         "-loglevel",
         "error",
         "-y",
@@ -485,12 +477,24 @@ def _encode_cmd(
         "30000/1001",
         "-i",
         "pipe:0",
+        "-probesize",
+        "32",
+        "-analyzeduration",
+        "0",
+        "-f",
+        "s16le",
+        "-ar",
+        str(AUDIO_RATE_HZ),
+        "-ac",
+        str(AUDIO_CHANNELS),
         "-i",
-        str(wav),
+        f"pipe:{audio_fd}",
         "-map",
         "0:v:0",
         "-map",
         "1:a:0",
+        "-af",
+        f"asetnsamples=n={_AUDIO_PACKET_SAMPLES}:p=0",
         "-vf",
         "scale=out_color_matrix=bt601:out_range=tv,format=yuv411p",
         "-c:v",
@@ -557,16 +561,8 @@ def write_dv(
             f"audio has {audio.shape[0]} samples; {n_frames} frames need "
             f"{expected} (audio_samples_for_frames)"
         )
-    n_audio = muxer_audio_samples(n_frames)
-    with tempfile.TemporaryDirectory(prefix="write_dv_") as td, atomic_path(path) as tmp:
-        wav = Path(td) / "audio.wav"
-        _write_wav(wav, audio, n_audio)
-        _run_encoder(
-            _encode_cmd(tmp, wav, format_timecode(start), recorded_at),
-            frames,
-            n_frames,
-            Path(td),
-        )
+    with atomic_path(path) as tmp:
+        _run_encoder(tmp, frames, audio, n_frames, format_timecode(start), recorded_at)
         size = tmp.stat().st_size
         if size != n_frames * DV_FRAME_BYTES:
             raise RuntimeError(
@@ -579,43 +575,129 @@ def write_dv(
                 raise RuntimeError("could not write the per-frame timecodes")
 
 
+_AUDIO_LEAD_FRAMES = 30
+"""Frames of audio fed ahead of the pictures (see :class:`_AudioFeeder`)."""
+
+_AUDIO_PACKET_SAMPLES = 800
+"""Audio packet size handed to ffmpeg's DV muxer, in samples.
+
+Measured with this ffmpeg (n9.0.2): the muxer aborts ("Assertion cur_size >= size
+failed at libavutil/fifo.c:270") once audio packets exceed the smallest frame's share,
+1600 samples: 4096-sample packets (what the WAV and s16le demuxers deliver) die at frame
+1,199, 1,601-sample packets at frame 2,669; 800-1,600 samples ran 6,000 frames cleanly.
+"""
+
+
+class _AudioFeeder(threading.Thread):
+    """Write the audio into ffmpeg's second input pipe in step with the pictures.
+
+    Why a pipe paced by the pictures rather than a WAV file: no temporary copy of an
+    hour of audio on disk, and the audio reaching ffmpeg's DV muxer never runs more
+    than :data:`_AUDIO_LEAD_FRAMES` frames ahead of the pictures (its audio FIFO holds
+    100 s), whatever the speed of the caller's picture generator. The muxer stores
+    samples ``[muxer_audio_samples(k), muxer_audio_samples(k + 1))`` in frame ``k``.
+    """
+
+    def __init__(self, fd: int, audio: np.ndarray, n_frames: int) -> None:
+        super().__init__(daemon=True)
+        self.fd = fd
+        self.audio = audio
+        self.n_frames = n_frames
+        self.allowed = 0
+        self.cond = threading.Condition()
+        self.stopped = False
+        self.error: BaseException | None = None
+
+    def allow(self, frames: int) -> None:
+        with self.cond:
+            self.allowed = frames
+            self.cond.notify()
+
+    def stop(self) -> None:
+        with self.cond:
+            self.stopped = True
+            self.cond.notify()
+
+    def run(self) -> None:
+        try:
+            k = 0
+            while k < self.n_frames:
+                with self.cond:
+                    while not self.stopped and self.allowed + _AUDIO_LEAD_FRAMES <= k:
+                        self.cond.wait()
+                    if self.stopped:
+                        return
+                    stop = min(self.allowed + _AUDIO_LEAD_FRAMES, self.n_frames)
+                data = _audio_block(
+                    self.audio, muxer_audio_samples(k), muxer_audio_samples(stop)
+                )
+                view = memoryview(data)
+                while view:
+                    view = view[os.write(self.fd, view) :]
+                k = stop
+        except OSError as exc:  # ffmpeg exited; the main thread reports why
+            self.error = exc
+        finally:
+            os.close(self.fd)
+
+
 def _run_encoder(
-    cmd: list[str], frames: Iterable[np.ndarray], n_frames: int, td: Path
+    out: Path,
+    frames: Iterable[np.ndarray],
+    audio: np.ndarray,
+    n_frames: int,
+    start_timecode: str,
+    recorded_at: datetime | None,
 ) -> None:
-    with open(td / "ffmpeg.log", "w+b") as err:
-        proc = subprocess.Popen(
-            cmd,
-            stdin=subprocess.PIPE,
-            stdout=subprocess.DEVNULL,
-            stderr=err,
-            env=_ffmpeg_env(),
-        )
+    """Run ffmpeg: pictures on stdin, audio on a second pipe, DV into ``out``."""
+    read_fd, write_fd = os.pipe()
+    with tempfile.TemporaryFile() as err:
+        try:
+            proc = subprocess.Popen(
+                _encode_cmd(out, read_fd, start_timecode, recorded_at),
+                stdin=subprocess.PIPE,
+                stdout=subprocess.DEVNULL,
+                stderr=err,
+                env=_ffmpeg_env(),
+                pass_fds=(read_fd,),
+            )
+        except BaseException:
+            os.close(write_fd)
+            raise
+        finally:
+            os.close(read_fd)
+        feeder = _AudioFeeder(write_fd, audio, n_frames)
+        feeder.start()
         assert proc.stdin is not None
-        written = 0
         try:
             it = iter(frames)
-            for written in range(n_frames):
+            for k in range(n_frames):
                 try:
                     frame = next(it)
                 except StopIteration:
                     raise ValueError(
-                        f"frames yielded {written} pictures, n_frames is {n_frames}"
+                        f"frames yielded {k} pictures, n_frames is {n_frames}"
                     ) from None
                 frame = np.asarray(frame)
                 if frame.shape != (HEIGHT, WIDTH, 3) or frame.dtype != np.uint8:
                     raise ValueError(
-                        f"frame {written} must be ({HEIGHT}, {WIDTH}, 3) uint8, got "
+                        f"frame {k} must be ({HEIGHT}, {WIDTH}, 3) uint8, got "
                         f"{frame.shape} {frame.dtype}"
                     )
                 proc.stdin.write(np.ascontiguousarray(frame).tobytes())
+                feeder.allow(k + 1)
             proc.stdin.close()
             rc = proc.wait()
         except BrokenPipeError:
             rc = proc.wait()
         except BaseException:
+            feeder.stop()
             proc.kill()
             proc.wait()
             raise
+        finally:
+            feeder.stop()  # after a normal exit it has written everything already
+            feeder.join()
         if rc != 0:
             err.seek(0)
             raise RuntimeError(

@@ -29,6 +29,7 @@ other bits are flags (colour frame, bi-phase, binary group flags) and are ignore
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -104,25 +105,44 @@ class DifFile:
     head: np.ndarray
 
 
+_PARALLEL_MIN_FRAMES = 2048
+_READ_THREADS = 16
+
+
 def read_frame_bytes(
     path: str, frames: np.ndarray | range, start: int, length: int
 ) -> np.ndarray:
     """Bytes ``[start, start + length)`` of each listed frame: (len(frames), length) uint8.
 
     One ``pread`` per frame with read-ahead disabled, so a cold file costs one disk page
-    per frame, not the whole file.
+    per frame, not the whole file. Long lists are read by 16 threads: the reads wait on
+    the disk, not the CPU, and overlapping them cut a cold 90,000-frame read from about
+    8-13 s to about 1.2 s here (no effect on a file already in the page cache).
     """
     out = np.empty((len(frames), length), dtype=np.uint8)
     fd = os.open(path, os.O_RDONLY)
+
+    def work(lo: int, hi: int) -> int:
+        for row in range(lo, hi):
+            k = int(frames[row])
+            if os.preadv(fd, [out[row]], k * DV_FRAME_BYTES + start) != length:
+                return k
+        return -1
+
     try:
         if hasattr(os, "posix_fadvise"):
             os.posix_fadvise(fd, 0, 0, os.POSIX_FADV_RANDOM)
-        for row, k in enumerate(frames):
-            got = os.preadv(fd, [out[row]], int(k) * DV_FRAME_BYTES + start)
-            if got != length:
-                raise CorpusError(f"file shrank while reading frame {k}", path=path)
+        if len(frames) < _PARALLEL_MIN_FRAMES:
+            short = [work(0, len(frames))]
+        else:
+            edges = np.linspace(0, len(frames), _READ_THREADS + 1).astype(int)
+            with ThreadPoolExecutor(_READ_THREADS) as pool:
+                short = list(pool.map(work, edges[:-1].tolist(), edges[1:].tolist()))
     finally:
         os.close(fd)
+    bad = [k for k in short if k >= 0]
+    if bad:
+        raise CorpusError(f"file shrank while reading frame {bad[0]}", path=path)
     return out
 
 
