@@ -153,10 +153,10 @@ def muxer_audio_samples(n_frames: int) -> int:
 def read_frame_timecodes(path: str | os.PathLike[str]) -> np.ndarray:
     """Timeline frame number (int64, drop-frame counting) of every frame of a DV file.
 
-    Read from each frame's subcode timecode pack (0x13); vectorised over a read-only
-    memory map, so the cost is one page per frame (about 0.1-0.3 s for 90,000 frames
-    from the page cache). Numbers are in ``[0, 2589408)``: a recording that crosses
-    midnight wraps to 0.
+    Read from each frame's subcode timecode pack (0x13): 240 bytes per frame by
+    ``pread``, decoded vectorised, so the cost is one page per frame (measured on a
+    90,000-frame, 10.8 GB file: 0.2-0.3 s from the page cache, 1.6 s cold). Numbers are
+    in ``[0, 2589408)``: a recording that crosses midnight wraps to 0.
 
     Raises
     ------
