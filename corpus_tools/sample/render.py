@@ -89,24 +89,17 @@ def fill_polygon(img: np.ndarray, pts: np.ndarray, color: tuple[int, int, int]) 
     with np.errstate(divide="ignore", invalid="ignore"):
         xs = x0 + (rows - y0) * (x1 - x0) / (y1 - y0)
     xs = np.sort(np.where(crosses, xs, np.inf), axis=1)
-    c0 = max(0, int(np.floor(pts[:, 0].min())))
-    c1 = min(img.shape[1], int(np.ceil(pts[:, 0].max())) + 1)
-    if c1 <= c0:
-        return
-    width = c1 - c0
-    acc = np.zeros((rows.shape[0], width + 1), np.int32)
-    ridx = np.arange(rows.shape[0])
-    for p in range(0, xs.shape[1] - 1, 2):
-        a, b = xs[:, p], xs[:, p + 1]
-        ok = np.isfinite(b)
-        if not ok.any():
-            break
-        ca = np.clip(np.ceil(a[ok]) - c0, 0, width).astype(np.int64)
-        cb = np.clip(np.floor(b[ok]) + 1 - c0, 0, width).astype(np.int64)
-        np.add.at(acc, (ridx[ok], ca), 1)
-        np.add.at(acc, (ridx[ok], cb), -1)
-    mask = np.cumsum(acc[:, :width], axis=1) > 0
-    img[r0 : r1 + 1, c0:c1][mask] = color
+    counts = crosses.sum(axis=1).tolist()
+    width = img.shape[1]
+    lo = np.clip(np.ceil(xs), 0, width).astype(np.int64).tolist()
+    hi = np.clip(np.floor(xs) + 1, 0, width).astype(np.int64).tolist()
+    colour = np.asarray(color, np.uint8)
+    # One slice assignment per span: much faster than a boolean mask over the box.
+    for r, (n, ls, hs) in enumerate(zip(counts, lo, hi, strict=True)):
+        row = img[r0 + r]
+        for p in range(0, n - 1, 2):
+            if hs[p + 1] > ls[p]:
+                row[ls[p] : hs[p + 1]] = colour
 
 
 def draw_polyline(

@@ -140,10 +140,10 @@ def _check_args(
             f"patterns {','.join(chosen) or '(none)'}: expected a comma list of "
             f"{', '.join(PATTERNS)}"
         )
-    if not speaker or not speaker.replace("_", "").replace("-", "").isalnum():
+    if not speaker or not speaker.replace("_", "").isalnum() or not speaker.isascii():
         raise CorpusError(
-            f"speaker {speaker!r} must be letters, digits, '-' or '_' (it becomes the "
-            "C3D subject prefix and part of utterance ids)"
+            f"speaker {speaker!r} must be ASCII letters, digits or '_' (it becomes the "
+            "C3D subject prefix and the first field of '-'-separated utterance ids)"
         )
     if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
         raise CorpusError(
