@@ -192,6 +192,9 @@ class SyncResult:
         DAT time of the take's first DV frame (picture instant) and its standard error.
     drift_ppm, drift_se_ppm
         DAT clock rate error against the video clock and its standard error (ppm).
+        Standard errors come from the used windows' scatter, allow for overlapping
+        windows, and are widened for few windows (Student's t) so that +-3 of them is a
+        99.7 % interval.
     residual_rms_ms
         RMS of the used windows' lags about the fitted line (ms).
     windows_used, windows_rejected
@@ -907,6 +910,19 @@ class _Fit:
     n_confident: int
 
 
+def _small_sample_factor(dof: int) -> float:
+    """Widening of a standard error estimated with ``dof`` degrees of freedom.
+
+    With few windows the residual scatter itself is uncertain, so +-3 naive standard
+    errors cover the truth less often than 99.7 % (with 6 windows, about 96 %). The
+    reported errors are widened by ``t(0.99865, dof) / z(0.99865)`` so that +-3 of them
+    is a 99.7 % interval under Student's t; the factor is 2.2 for 6 windows, 1.15 for
+    22 and tends to 1.
+    """
+    q = 0.99865
+    return float(stats.t.ppf(q, max(dof, 1)) / stats.norm.ppf(q))
+
+
 def _robust_fit(
     wl: Sequence[_WindowLag], params: SyncParams, start: _Model | None, overlap: float
 ) -> _Fit | None:
@@ -955,7 +971,9 @@ def _robust_fit(
         sigma2 = float(np.sum(r**2) / (n - 2))
         x = np.stack([np.ones(n), ti], axis=1)
         cov = sigma2 * np.linalg.inv(x.T @ x) * max(1.0, overlap)
-        off_se, drift_se = float(np.sqrt(cov[0, 0])), float(np.sqrt(cov[1, 1]))
+        widen = _small_sample_factor(n - 2)
+        off_se = float(np.sqrt(cov[0, 0])) * widen
+        drift_se = float(np.sqrt(cov[1, 1])) * widen
     else:
         off_se = drift_se = math.inf
     return _Fit(_Model(float(icpt), float(slope)), inl, off_se, drift_se, rms, n_conf)
@@ -1172,8 +1190,13 @@ def fit_tape_drift(
     resid = y - x @ coef
     dof = max(1, t.shape[0] - n_take - 1)
     sigma2 = float(np.sum(resid**2) / dof)
-    inflate = max(1.0, params.window_s / params.hop_s)
-    cov = sigma2 * np.linalg.inv(x.T @ x) * inflate
+    hops = [
+        float(np.median(np.diff(r.window_times_s)))
+        for r in results
+        if len(r.window_times_s) > 1
+    ]
+    inflate = max([1.0] + [params.window_s / h for h in hops if h > 0])
+    cov = sigma2 * np.linalg.inv(x.T @ x) * inflate * _small_sample_factor(dof) ** 2
     drift = float(coef[n_take])
     out = []
     for k, r in enumerate(results):

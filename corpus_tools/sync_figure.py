@@ -68,7 +68,7 @@ def save_sync_figure(result: SyncResult, path: str | os.PathLike[str]) -> None:
     top.legend(loc="best", fontsize="small")
     top.set_title(
         f"{result.take} on {result.dat}: offset {result.offset_s:.6f} s, "
-        f"drift {result.drift_ppm:.2f} \u00b1 {result.drift_se_ppm:.2f} ppm",
+        f"drift {result.drift_ppm:.3f} \u00b1 {result.drift_se_ppm:.3f} ppm",
         fontsize="medium",
     )
     bottom.axhspan(-result.residual_rms_ms, result.residual_rms_ms, color="C3", alpha=0.15)
