@@ -1,0 +1,188 @@
+"""``corpus-tools qc``: the QC tables and figures of one speaker and pattern.
+
+One call per speaker and pattern (the workflow's ``qc`` job) reads the take records, the
+sync results, the coverage table and every utterance's clip C3D, head pose and markers
+Parquet (one utterance at a time), and writes into ``--out-dir``:
+
+============================  ===================================================
+``coverage.html``             inventory coverage per category (if ``--coverage``)
+``sync.html``                 per take: offset, drift, standard errors, residual, windows
+``normalization.html``        per utterance: residuals, invalid frames, gaps, face error
+``residuals.png``             the same per utterance, in recording order
+``gaps.html``, ``gaps.png``   per marker region: gaps in the clips, filled, left missing
+``headpose.png``              head pose of one utterance relative to its first frame
+``trajectories.png``          a few markers before/after head-motion removal
+============================  ===================================================
+
+The forehead pattern has no markers product: its trajectories are its head references,
+"after" being the clip mapped through the head pose (only the fit's scatter remains).
+
+The utterance shown in ``headpose.png`` and ``trajectories.png`` is the one whose head
+moved most (largest excursion of the head-frame origin), unless ``--trajectory-item``
+names one. Progress goes to standard output, one line per utterance. Everything is
+computed before anything is written, and each file is written atomically. Exit status
+0, or 2 on bad input (a missing or malformed file, named in the message).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from corpus_tools import qc, qc_figures
+from corpus_tools.errors import CorpusError
+from corpus_tools.layout import PATTERNS, read_layout
+
+OUTPUTS = (
+    "coverage.html",
+    "sync.html",
+    "normalization.html",
+    "residuals.png",
+    "gaps.html",
+    "gaps.png",
+    "headpose.png",
+    "trajectories.png",
+)
+"""File names written into ``--out-dir`` (``coverage.html`` only with ``--coverage``)."""
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``qc`` sub-command."""
+    p = subparsers.add_parser(
+        "qc",
+        help="QC tables (HTML) and figures (PNG) of one speaker and pattern",
+        description=(
+            "Summarise a built speaker and pattern for the report: sync per take, "
+            "normalization per utterance, gaps per marker region, the head pose and a "
+            "few marker trajectories before and after head-motion removal."
+        ),
+    )
+    p.add_argument("--speaker", required=True)
+    p.add_argument("--pattern", required=True, choices=PATTERNS)
+    p.add_argument("--layout", required=True, help="marker layout TSV")
+    p.add_argument(
+        "--records",
+        required=True,
+        nargs="+",
+        metavar="REC.json",
+        help="per-take segment, normalize and facemap record files",
+    )
+    p.add_argument("--sync", required=True, nargs="+", metavar="SYNC.json")
+    p.add_argument("--coverage", metavar="COVERAGE.tsv", help="from `corpus-tools plan`")
+    p.add_argument(
+        "--data-dir",
+        required=True,
+        metavar="DIR",
+        help="the pattern's products: DIR/{mocap,headpose,markers}/<item>.*",
+    )
+    p.add_argument("--out-dir", required=True, metavar="DIR")
+    p.add_argument(
+        "--max-gap-s",
+        type=float,
+        default=0.1,
+        help="the longest gap normalization fills, s (default 0.1)",
+    )
+    p.add_argument(
+        "--trajectory-item",
+        metavar="ITEM",
+        help="item shown in headpose.png/trajectories.png (default: most head motion)",
+    )
+    p.add_argument(
+        "--trajectory-markers",
+        default=",".join(qc.TRAJECTORY_MARKERS),
+        metavar="M1,M2,...",
+        help=f"markers of trajectories.png (default {','.join(qc.TRAJECTORY_MARKERS)})",
+    )
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Compute every table and figure, then write them."""
+    t0 = time.perf_counter()
+    name = f"{args.speaker} {args.pattern}"
+    has_markers = args.pattern != "forehead"
+    lay = read_layout(args.layout).for_pattern(args.pattern)
+    rows = qc.load_utterance_rows(args.records)
+    syncs = qc.load_sync_rows(args.sync)
+    coverage = qc.load_coverage(args.coverage) if args.coverage else None
+    if not rows:
+        raise CorpusError("the record files hold no utterance", path=args.records[0])
+    if args.trajectory_item and args.trajectory_item not in {r.item_id for r in rows}:
+        raise CorpusError(
+            f"--trajectory-item {args.trajectory_item!r} is not in the records"
+        )
+    markers = qc.pick_trajectory_markers(
+        lay, [m for m in args.trajectory_markers.split(",") if m]
+    )
+    print(f"qc {name}: {len(rows)} utterances, {len(syncs)} takes", flush=True)
+
+    gaps: dict[str, qc.GapCounts] = {}
+    best: tuple[float, qc.HeadMotion, qc.Trajectories] | None = None
+    for i, row in enumerate(rows, start=1):
+        data = qc.read_utterance(args.data_dir, row, lay, has_markers=has_markers)
+        gaps = qc.merge_gap_counts(gaps, data.gap_counts())
+        moved = qc.head_motion_mm(data.pose)
+        chosen = (
+            row.item_id == args.trajectory_item
+            if args.trajectory_item
+            else best is None or moved > best[0]
+        )
+        if chosen:
+            motion = qc.relative_head_motion(data.pose, row.utterance_id)
+            best = (moved, motion, qc.trajectories(data, markers))
+        print(
+            f"[{i}/{len(rows)}] {row.utterance_id}: {row.n_mocap_frames} frames, "
+            f"head moved {moved:.1f} mm",
+            flush=True,
+        )
+    assert best is not None  # rows is not empty
+    moved, motion, traj = best
+    fill = qc.fillable_frames(args.max_gap_s)
+    counts = list(gaps.values())
+
+    out = Path(args.out_dir)
+    if coverage is not None:
+        qc_figures.write_coverage_table(
+            coverage, out / "coverage.html", title=f"{name}: inventory coverage"
+        )
+    qc_figures.write_sync_table(syncs, out / "sync.html", title=f"{name}: sync per take")
+    qc_figures.write_normalization_table(
+        rows,
+        out / "normalization.html",
+        title=f"{name}: normalization per utterance",
+        has_face=has_markers,
+    )
+    qc_figures.residuals_figure(
+        rows,
+        out / "residuals.png",
+        title=f"{name}: head-motion removal per utterance",
+        has_face=has_markers,
+    )
+    qc_figures.write_gap_table(
+        counts,
+        out / "gaps.html",
+        title=f"{name}: gaps per marker region",
+        max_gap_frames=fill,
+    )
+    qc_figures.gaps_figure(
+        counts,
+        out / "gaps.png",
+        title=f"{name}: gaps per marker region",
+        max_gap_frames=fill,
+    )
+    qc_figures.head_motion_figure(
+        motion,
+        out / "headpose.png",
+        title=f"{motion.utterance_id}: head pose relative to the first valid frame "
+        f"(head moved up to {moved:.1f} mm)",
+    )
+    qc_figures.trajectories_figure(
+        traj,
+        out / "trajectories.png",
+        title=f"{traj.utterance_id}: before (grey, one fixed head pose) and after "
+        "head-motion removal, head frame",
+    )
+    print(f"qc {name}: wrote {out} in {time.perf_counter() - t0:.1f} s", flush=True)
+    return 0
