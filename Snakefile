@@ -18,9 +18,11 @@ include: "workflow/rules/segment.smk"
 include: "workflow/rules/normalize.smk"
 include: "workflow/rules/facemap.smk"
 include: "workflow/rules/release.smk"
+include: "workflow/rules/report.smk"
 
 
 rule all:
     default_target: True
     input:
         release_receipt(),
+        qc_outputs(),

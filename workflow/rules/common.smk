@@ -172,3 +172,47 @@ def report_figures():
             if has_face(pattern):
                 figures.append(f"results/{sid}/{pattern}/facemap_assignment.png")
     return figures
+
+
+# --- QC report (report.smk) ---
+
+QC_FILES = (
+    "coverage.html",
+    "sync.html",
+    "normalization.html",
+    "residuals.png",
+    "gaps.html",
+    "gaps.png",
+    "headpose.png",
+    "trajectories.png",
+)
+"""What `corpus-tools qc` writes per speaker and pattern, in results/<spk>/<pattern>/qc/."""
+
+
+def pattern_files(speaker, pattern, kind, ext):
+    """Per-utterance product files of every take of a speaker's pattern."""
+    return [
+        path
+        for take in takes_of(speaker, pattern)
+        for path in item_files(speaker, pattern, take, kind, ext)
+    ]
+
+
+def qc_record_files(speaker, pattern):
+    """The take records one QC job reads (segment, normalize and, with a face, facemap)."""
+    stages = ("segment", "normalize") + (("facemap",) if has_face(pattern) else ())
+    return [
+        f"results/{speaker}/{pattern}/records/{take}.{stage}.json"
+        for take in takes_of(speaker, pattern)
+        for stage in stages
+    ]
+
+
+def qc_outputs():
+    """Every QC table and figure of the report (rule all asks for them)."""
+    return [
+        f"results/{sid}/{pattern}/qc/{name}"
+        for sid, patterns in SESSION.items()
+        for pattern in patterns
+        for name in QC_FILES
+    ]
