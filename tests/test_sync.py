@@ -13,6 +13,7 @@ camera track is mono), the DAT's channel 0 (overhead cardioid) is correlated.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -151,9 +152,9 @@ def test_acoustic_delay_moves_the_offset_to_the_picture(session):
 
 def test_refuses_a_tape_that_does_not_contain_the_take(session):
     source, _, _ = session
-    other = make_source(150.0, seed=99)
+    other = make_source(70.0, seed=99)
     other_dat = acoustics.render_dat(
-        other, RATE, np.random.default_rng(2), start_s=0.0, drift_ppm=10.0, duration_s=150
+        other, RATE, np.random.default_rng(2), start_s=0.0, drift_ppm=10.0, duration_s=70
     )
     cam = camera_take(source, 30.0, 40.0, 5, snr_db=20.0)
     with pytest.raises(SyncRefusedError) as err:
@@ -165,7 +166,7 @@ def test_refuses_a_tape_that_does_not_contain_the_take(session):
 
 def test_refuses_pure_noise(session):
     source, _, _ = session
-    noise = np.random.default_rng(3).standard_normal((150 * RATE, 2)).astype(np.float32)
+    noise = np.random.default_rng(3).standard_normal((70 * RATE, 2)).astype(np.float32)
     cam = camera_take(source, 30.0, 30.0, 5, snr_db=20.0)
     with pytest.raises(SyncRefusedError, match="take 't' against DAT tape 'noise'"):
         estimate_sync(cam, 0.1 * noise, RATE, take="t", dat_name="noise")
@@ -210,9 +211,7 @@ def test_joint_tape_fit_shares_one_drift(session):
     # the short take's drift is better determined jointly
     assert joint[1].drift_se_ppm < results[1].drift_se_ppm
     with pytest.raises(ValueError, match="one tape"):
-        fit_tape_drift(
-            [results[0], type(results[1])(**{**results[1].__dict__, "dat": "x"})]
-        )
+        fit_tape_drift([results[0], dataclasses.replace(results[1], dat="x")])
 
 
 def test_stream_fir_equals_one_convolution():
@@ -275,6 +274,35 @@ def test_command_writes_json_and_figure_and_refuses_cleanly(session, tmp_path, c
     assert "take 'T9' against DAT tape 'noise'" in err
     assert not out2.exists() and not fig2.exists()
     assert list(tmp_path.glob(".*.part")) == []
+
+
+def test_command_reads_a_real_dv_file(session, tmp_path, capsys):
+    """The DV audio track (read through corpus_tools.io.dv) syncs like the array."""
+    from corpus_tools.io.dv import render_test_pattern, write_dv
+    from corpus_tools.timecode import audio_samples_for_frames
+
+    source, dat, truth = session
+    n_frames = 240  # 8 s
+    take_start_s = 33.3
+    cam = camera_take(source, take_start_s, audio_samples_for_frames(n_frames) / RATE, 4)
+    pcm = np.round(np.clip(cam, -1, 1) * 32767).astype(np.int16)
+    dv = tmp_path / "t05.dv"
+    picture = render_test_pattern(0)
+    write_dv(
+        dv,
+        (picture for _ in range(n_frames)),
+        np.stack([pcm, pcm], 1),
+        "01:00:00;00",
+        n_frames=n_frames,
+    )
+    tape = tmp_path / "tapeB.wav"
+    sf.write(tape, np.round(dat * 32767).astype(np.int16), RATE, subtype="PCM_16")
+    assert cli.main(["sync", str(dv), str(tape)]) == 0
+    r = json.loads(capsys.readouterr().out)
+    assert r["take"] == "t05" and r["dat"] == "tapeB"
+    truth_off = acoustics.dat_offset_s(take_start_s, truth["start_s"], truth["drift_ppm"])
+    assert abs(r["offset_s"] - truth_off) <= OFFSET_BOUND_S
+    assert abs(r["drift_ppm"] - truth["drift_ppm"]) <= 3 * r["drift_se_ppm"]
 
 
 @pytest.mark.slow
