@@ -305,6 +305,43 @@ def test_command_reads_a_real_dv_file(session, tmp_path, capsys):
     assert abs(r["drift_ppm"] - truth["drift_ppm"]) <= 3 * r["drift_se_ppm"]
 
 
+def test_sample_session_takes_against_its_truth(tmp_path, capsys):
+    """The generated sample session (one pattern): every take within the bounds.
+
+    Truth from ``<sample>/truth/sync.tsv``; each take synced alone and then jointly with
+    the other takes of its tape.
+    """
+    import pandas as pd
+
+    out = tmp_path / "sample"
+    assert cli.main(["sample", str(out), "--patterns", "full"]) == 0
+    capsys.readouterr()
+    truth = pd.read_csv(out / "truth" / "sync.tsv", sep="\t")
+    takes = pd.read_csv(out / "full" / "takes.tsv", sep="\t")
+    from corpus_tools.io.dv import iter_dv_audio
+
+    results = {}
+    for row in takes.itertuples():
+        results[row.take] = estimate_sync(
+            iter_dv_audio(out / "full" / row.dv, 1 << 16),
+            out / "full" / row.dat,
+            take=row.take,
+        )
+    by_tape: dict[str, list] = {}
+    for r in results.values():
+        by_tape.setdefault(r.dat, []).append(r)
+    joint = {r.take: r for rs in by_tape.values() for r in fit_tape_drift(rs)}
+    assert len(truth) == len(results) >= 2
+    for t in truth.itertuples():
+        for r in (results[t.take], joint[t.take]):
+            assert r.dat == t.dat
+            end = r.video_duration_s
+            e_end = r.dat_time_s(end) - (t.offset_s + (1 + t.drift_ppm * 1e-6) * end)
+            assert abs(r.offset_s - t.offset_s) <= OFFSET_BOUND_S
+            assert abs(e_end) <= OFFSET_BOUND_S
+            assert abs(r.drift_ppm - t.drift_ppm) <= 3 * r.drift_se_ppm
+
+
 @pytest.mark.slow
 def test_hard_case_thirty_minutes_0db_reverb_100ppm(tmp_path):
     """30-minute take at 0 dB camera SNR, reverberant, band-limited, 100 ppm drift.
