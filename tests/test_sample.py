@@ -451,9 +451,12 @@ def test_picture_shows_the_mouth_moving(session, info, layout):
 
 def test_same_seed_same_bytes_and_other_seed_differs(session, tmp_path):
     root = session.out_dir
-    again = generate_session(
-        tmp_path / "again", seed=2004, patterns=("forehead",), speaker=SPEAKER
-    )
+    # Into empty directories, as Snakemake prepares a job's outputs: accepted.
+    prepared = tmp_path / "again"
+    (prepared / "forehead" / "dv").mkdir(parents=True)
+    (prepared / "truth").mkdir()
+    again = generate_session(prepared, seed=2004, patterns="forehead", speaker=SPEAKER)
+    assert again.patterns == ("forehead",) and not (prepared / "full").exists()
     parts = ["forehead", "truth/forehead"]
     assert _digest(root, parts) == _digest(again.out_dir, parts)
     other = generate_session(

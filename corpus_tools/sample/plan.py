@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from corpus_tools.errors import CorpusError
 from corpus_tools.inventory import Item
 from corpus_tools.sample.speech import synthesize_item
 from corpus_tools.timecode import FRAMES_PER_10_MINUTES
@@ -223,6 +224,12 @@ def open_source(path: Path, n_samples: int) -> np.ndarray:
 
 def _take_groups(items: str, inventory: dict[str, Item]) -> list[list[Item]] | None:
     if items == "sample":
+        missing = [i for take in SAMPLE_TAKES for i in take if i not in inventory]
+        if missing:
+            raise CorpusError(
+                f"the sample session reads items {', '.join(missing)}, which the "
+                "inventory lacks"
+            )
         return [[inventory[i] for i in take] for take in SAMPLE_TAKES]
     return None  # "all": split on the fly by duration
 

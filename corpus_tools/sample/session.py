@@ -133,6 +133,8 @@ def _check_args(
         raise CorpusError(
             f"--items must be one of {', '.join(ITEMS_CHOICES)}, got {items!r}"
         )
+    if isinstance(patterns, str):
+        patterns = patterns.split(",")
     chosen = [p.strip() for p in patterns if p.strip()]
     unknown = [p for p in chosen if p not in PATTERNS]
     if unknown or not chosen:
@@ -145,12 +147,21 @@ def _check_args(
             f"speaker {speaker!r} must be ASCII letters, digits or '_' (it becomes the "
             "C3D subject prefix and the first field of '-'-separated utterance ids)"
         )
-    if out_dir.exists() and (not out_dir.is_dir() or any(out_dir.iterdir())):
+    if out_dir.exists() and (not out_dir.is_dir() or _holds_files(out_dir)):
         raise CorpusError(
             "output directory exists and is not empty; choose a new directory or remove it",
             path=out_dir,
         )
     return tuple(sorted(set(chosen), key=PATTERN_CODES.__getitem__))
+
+
+def _holds_files(directory: Path) -> bool:
+    """Whether anything but (empty) directories lies under ``directory``.
+
+    Snakemake creates the parent directories of a rule's outputs before the job runs, so
+    an output tree of empty directories counts as empty.
+    """
+    return any(not p.is_dir() or p.is_symlink() for p in directory.rglob("*"))
 
 
 def generate_session(
@@ -168,8 +179,9 @@ def generate_session(
     Parameters
     ----------
     out_dir
-        New (or empty) directory; the session is built in a temporary directory beside
-        it and renamed into place at the end, so a failure leaves nothing behind.
+        New directory, or one holding only empty directories (as Snakemake prepares
+        it); the session is built in a temporary directory beside it and renamed into
+        place at the end, so a failure leaves nothing behind.
     seed
         Seed of every random draw (same seed, same bytes).
     items
@@ -177,7 +189,8 @@ def generate_session(
         8 s of DV per take); ``"all"``: the whole inventory per pattern in takes of
         7.5-9 minutes (about 45 minutes of DV per pattern).
     patterns
-        Marker patterns to generate (``full``, ``half``, ``forehead``).
+        Marker patterns to generate (``full``, ``half``, ``forehead``): a sequence or a
+        comma list; generated in that canonical order whatever the order given.
     speaker
         Speaker id: the C3D subject prefix and the ``speaker`` of the truth.
     inventory_path, layout_path
@@ -217,7 +230,9 @@ def generate_session(
         truth = SessionTruth(out, int(seed), speaker, items, tuple(plans), offsets)
         _write_session_truth(tmp, truth, layout)
         if out.exists():
-            out.rmdir()  # empty (checked above)
+            if _holds_files(out):  # someone wrote into it meanwhile: keep their files
+                raise CorpusError("output directory filled up while generating", path=out)
+            shutil.rmtree(out)  # only empty directories (see _holds_files)
         os.replace(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
