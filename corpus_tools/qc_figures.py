@@ -326,15 +326,20 @@ def write_gap_table(
     note = (
         "From the clip C3D files (lab coordinates, as the cameras saw them): a gap is a "
         "run of consecutive frames in which one marker is missing (a run at a clip's "
-        "start or end counts too); occluded = missing samples / samples. "
-        f"Gaps of at most {max_gap_frames} frames with data on both sides are filled by "
-        "spline in the head frame."
+        "start or end counts too); occluded = missing samples / samples."
     )
     if has_after:
         note += (
-            " From the markers Parquet: filled = samples filled; missing after "
-            "normalization = samples without a position (long gaps, and every marker of "
-            "a frame without a head pose)."
+            f" Gaps of at most {max_gap_frames} frames with data on both sides are "
+            "filled by spline in the head frame. From the markers Parquet: filled = "
+            "samples filled; missing after normalization = samples without a position "
+            "(long gaps, and every marker of a frame without a head pose)."
+        )
+    else:
+        note += (
+            " This pattern has no markers product: its markers are the head references, "
+            "and a frame with too few of them visible has no head pose (see the "
+            "normalization table)."
         )
     note += (
         f" Regions with more than {100 * LONG_GAP_WARN_FRACTION:g} % of samples "
