@@ -17,12 +17,7 @@ rule plan:
         ),
     output:
         plan="results/{speaker}/{pattern}/plan.json",
-        coverage=report(
-            "results/{speaker}/{pattern}/coverage.tsv",
-            caption="../report/coverage.rst",
-            category="Coverage",
-            labels={"speaker": "{speaker}", "pattern": "{pattern}"},
-        ),
+        coverage="results/{speaker}/{pattern}/coverage.tsv",
     log:
         "logs/{speaker}/{pattern}/plan.log",
     benchmark:
