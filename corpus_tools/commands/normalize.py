@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import time
 from pathlib import Path
 
 from corpus_tools.atomic import write_text_atomic
@@ -121,11 +122,21 @@ def run(args: argparse.Namespace) -> int:
             raise CorpusError(f"item {item!r} given twice ({items[item]})", path=clip)
         items[item] = clip
     summaries = []
-    for item, clip in items.items():
+    started = time.perf_counter()
+    for number, (item, clip) in enumerate(items.items(), start=1):
         utterance_id = f"{args.speaker}-{args.pattern}-{item}"
         result = normalize_trial(clip, lay, reference, config, utterance_id=utterance_id)
         markers_path = Path(args.markers_dir) / f"{item}.parquet" if has_markers else None
         write_products(result, markers_path, Path(args.headpose_dir) / f"{item}.parquet")
-        summaries.append(result.summary.to_dict())
+        summary = result.summary
+        summaries.append(summary.to_dict())
+        # one line per clip, flushed: a take job runs for minutes and its log is a file
+        rms = "-" if summary.norm_rms_mm is None else f"{summary.norm_rms_mm:.3f} mm"
+        print(
+            f"[{number}/{len(items)}] {utterance_id}: {summary.n_mocap_frames} frames, "
+            f"head rms {rms}, {summary.invalid_frames} invalid, "
+            f"{time.perf_counter() - started:.1f} s",
+            flush=True,
+        )
     write_text_atomic(args.summary, json.dumps(summaries, indent=1, allow_nan=False) + "\n")
     return 0
