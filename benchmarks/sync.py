@@ -109,6 +109,9 @@ def generate(work: Path, args: argparse.Namespace) -> dict[str, float]:
         "offset_s": acoustics.dat_offset_s(take_start_s, start_s, args.drift_ppm),
         "drift_ppm": args.drift_ppm,
         "duration_s": take_s,
+        "tape_min": args.tape_min,
+        "camera_snr_db": args.camera_snr_db,
+        "rt60_s": args.rt60_s,
     }
 
 
@@ -177,6 +180,21 @@ def child_global(work: Path, rate_hz: int) -> dict[str, float]:
     return {"offset_s": lag / rate_hz}
 
 
+def _peak_rss_mb() -> float:
+    """This process's peak resident set (MB): VmHWM of its own address space.
+
+    Not ``ru_maxrss``: Linux carries that over ``exec`` from the parent's address space,
+    so a child started by a parent holding the generated data would report the parent's.
+    """
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def run_child(mode: str, work: Path, args: argparse.Namespace) -> dict[str, float]:
     cmd = [
         sys.executable,
@@ -223,7 +241,9 @@ def main() -> None:
             res = child_ours(work)
         else:
             res = child_global(work, args.baseline_rate_hz)
-        res["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+        use = resource.getrusage(resource.RUSAGE_SELF)
+        res["peak_rss_mb"] = _peak_rss_mb()
+        res["cpu_s"] = use.ru_utime + use.ru_stime
         print(json.dumps(res))
         return
 
@@ -252,12 +272,12 @@ def main() -> None:
     t_end = truth["duration_s"]
     end_truth = truth["offset_s"] + (1 + d) * t_end
     print(
-        f"\ntake {args.take_min:g} min on a {args.tape_min:g} min tape, drift "
-        f"{truth['drift_ppm']:g} ppm, camera SNR {args.camera_snr_db:g} dB, RT60 "
-        f"{args.rt60_s:g} s"
+        f"\ntake {t_end / 60:g} min on a {truth['tape_min']:g} min tape, drift "
+        f"{truth['drift_ppm']:g} ppm, camera SNR {truth['camera_snr_db']:g} dB, RT60 "
+        f"{truth['rt60_s']:g} s"
     )
     print(
-        f"{'method':<28}{'wall s':>8}{'peak RSS MB':>13}{'err start ms':>14}"
+        f"{'method':<28}{'wall s':>8}{'CPU s':>8}{'peak RSS MB':>13}{'err start ms':>14}"
         f"{'err end ms':>12}{'err drift ppm':>15}"
     )
     for name, r in results.items():
@@ -267,14 +287,18 @@ def main() -> None:
             else (f"global FFT xcorr @{args.baseline_rate_hz // 1000} kHz")
         )
         if "refused" in r:
-            print(f"{label:<28}{r['wall_s']:>8.1f}{r['peak_rss_mb']:>13.0f}   refused")
+            print(
+                f"{label:<28}{r['wall_s']:>8.1f}{r['cpu_s']:>8.1f}{r['peak_rss_mb']:>13.0f}"
+                "   refused"
+            )
             continue
         drift = r.get("drift_ppm", 0.0) * 1e-6
         e0 = (r["offset_s"] - truth["offset_s"]) * 1e3
         e1 = (r["offset_s"] + (1 + drift) * t_end - end_truth) * 1e3
         ed = f"{(drift - d) * 1e6:>15.4f}" if name == "ours" else f"{'(none)':>15}"
         print(
-            f"{label:<28}{r['wall_s']:>8.1f}{r['peak_rss_mb']:>13.0f}{e0:>14.4f}"
+            f"{label:<28}{r['wall_s']:>8.1f}{r['cpu_s']:>8.1f}{r['peak_rss_mb']:>13.0f}"
+            f"{e0:>14.4f}"
             f"{e1:>12.4f}{ed}"
         )
     if "drift_se_ppm" in results["ours"]:

@@ -29,7 +29,9 @@ tens of milliseconds at the far end of a long take. Here:
    windows within ``outlier_k`` robust standard deviations (MAD) of the line. The windows
    are then measured again around the fitted line with the fitted drift (pass 2) and fitted
    once more. Standard errors come from the residual scatter, inflated by
-   ``sqrt(window_s / hop_s)`` when windows overlap (their errors are correlated).
+   ``sqrt(window_s / hop)`` when windows overlap (their errors are correlated) and
+   widened for few windows (Student's t) so that +-3 of them is a 99.7 % interval.
+   Takes of one tape share its clock: :func:`fit_tape_drift` refits them with one drift.
 4. **Refusal.** Too few confident windows, too few of them on one line, a residual RMS
    above ``max_residual_ms``, an implausible drift, or a take that runs off the tape raise
    :class:`SyncRefusedError` naming the take and the tape: never a silent wrong answer.
