@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import json
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -363,6 +363,7 @@ def make_plan(
     inventory: Mapping[str, Item],
     probes: Mapping[str, tuple[dict[str, Any], str]],
     syncs: Mapping[str, tuple[dict[str, Any], str]],
+    only_takes: Collection[str] | None = None,
 ) -> Plan:
     """Validate the tables against each other and the probes, and map every cut.
 
@@ -378,6 +379,9 @@ def make_plan(
     probes, syncs
         take -> (document, path) (:func:`index_by_take`) of the take probes and syncs.
         Every take with a cut needs both.
+    only_takes
+        Map only these takes (a take job plans its own take: the whole cut list is still
+        validated, the probe and sync checks are those of the takes mapped).
 
     Raises
     ------
@@ -402,6 +406,8 @@ def make_plan(
         by_take.setdefault(cut.take, []).append(cut)
     planned = []
     for name, take in takes.items():
+        if only_takes is not None and name not in only_takes:
+            continue
         take_cuts = sorted(by_take.get(name, []), key=lambda c: c.tc_in_frame)
         if not take_cuts:
             planned.append((take, ()))

@@ -153,3 +153,32 @@ def test_every_utterance_has_its_files_and_lengths_agree(build):
         assert (data / row.video_path).stat().st_size == 120_000 * row.n_video_frames
         if row.pattern != "forehead":
             assert (data / row.face_glb_path).is_file()
+
+
+def test_one_changed_cut_reruns_only_its_take(build):
+    """Jobs are per take: a changed cut re-runs that take's jobs, the plan, QC, release."""
+    cuts = _truth(build) / "full" / "cuts.tsv"
+    original = cuts.read_text()
+    lines = original.splitlines()
+    item, take, tc_in, tc_out = lines[-1].split("\t")
+    frames = int(tc_out[-2:])
+    tc_out = tc_out[:-2] + f"{frames - 1 if frames > 2 else frames + 1:02d}"
+    lines[-1] = "\t".join((item, take, tc_in, tc_out))
+    try:
+        cuts.write_text("\n".join(lines) + "\n")
+        result = run_snakemake(build, "-n", "--quiet", "rules")
+    finally:
+        cuts.write_text(original)
+    assert result.returncode == 0, result.stderr
+    jobs = {
+        line.split()[0]
+        for line in (result.stdout + result.stderr).splitlines()
+        if line.strip() and line.split()[-1].isdigit() and len(line.split()) == 2
+    }
+    per_take = {j for j in jobs if j.startswith(("segment_", "normalize_", "facemap_"))}
+    assert per_take == {
+        f"segment_SAMPLE_full_{take}",
+        f"normalize_SAMPLE_full_{take}",
+        f"facemap_SAMPLE_full_{take}",
+    }
+    assert {"plan", "release"} <= jobs

@@ -6,7 +6,9 @@ import argparse
 import json
 
 from corpus_tools.atomic import write_text_atomic
-from corpus_tools.plan import read_plan
+from corpus_tools.errors import CorpusError
+from corpus_tools.inventory import read_inventory
+from corpus_tools.plan import index_by_take, make_plan, plan_json_text, read_plan
 from corpus_tools.segment import segment_take
 
 
@@ -20,8 +22,22 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             "a JSON list of per-utterance records for the release index."
         ),
     )
-    parser.add_argument("--plan", required=True, help="plan.json of the pattern")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--plan", help="plan.json of the pattern (from corpus-tools plan)")
+    source.add_argument(
+        "--plan-take",
+        action="store_true",
+        help=(
+            "plan this take here from <raw-dir>/takes.tsv and cuts.tsv (the whole cut "
+            "list is validated) with --speaker, --pattern, --inventory, --probe, --sync"
+        ),
+    )
     parser.add_argument("--take", required=True)
+    parser.add_argument("--speaker", help="with --plan-take")
+    parser.add_argument("--pattern", help="with --plan-take")
+    parser.add_argument("--inventory", help="with --plan-take: config/inventory.tsv")
+    parser.add_argument("--probe", help="with --plan-take: the take's probe JSON")
+    parser.add_argument("--sync", help="with --plan-take: the take's sync JSON")
     parser.add_argument("--raw-dir", required=True, help="the pattern's raw directory")
     parser.add_argument("--out-dir", required=True, help="data/<speaker>/<pattern>")
     parser.add_argument("--records", required=True, help="records JSON to write")
@@ -29,9 +45,31 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     return parser
 
 
+def _plan_take(args: argparse.Namespace) -> dict:
+    """The take's plan, made here: a take job then depends on its own cuts alone."""
+    missing = [
+        f"--{name}"
+        for name in ("speaker", "pattern", "inventory", "probe", "sync")
+        if not getattr(args, name)
+    ]
+    if missing:
+        raise CorpusError(f"--plan-take needs {', '.join(missing)}")
+    plan = make_plan(
+        args.raw_dir,
+        speaker=args.speaker,
+        pattern=args.pattern,
+        inventory=read_inventory(args.inventory),
+        probes=index_by_take([args.probe], "probe", ("pattern", "dv", "c3d", "dat")),
+        syncs=index_by_take([args.sync], "sync", ("offset_s", "drift_ppm")),
+        only_takes={args.take},
+    )
+    return json.loads(plan_json_text(plan))
+
+
 def run(args: argparse.Namespace) -> int:
-    plan = read_plan(args.plan)
-    records = segment_take(plan, args.take, args.raw_dir, args.out_dir, plan_path=args.plan)
+    plan = _plan_take(args) if args.plan_take else read_plan(args.plan)
+    where = args.plan or f"{args.raw_dir}/cuts.tsv"
+    records = segment_take(plan, args.take, args.raw_dir, args.out_dir, plan_path=where)
     write_text_atomic(args.records, json.dumps(records, indent=1) + "\n")
     print(f"segmented {len(records)} utterance(s) of take {args.take}")
     return 0

@@ -65,12 +65,15 @@ for _sid, _spk in SPEAKERS.items():
     for _pat in _spk["patterns"]:
         _dir = _tables_dir(_spk, _pat)
         _takes = {
-            row["take"]: {**row, "items": []}
+            row["take"]: {**row, "items": [], "cuts": []}
             for row in _read_rows(_dir / "takes.tsv", "../schemas/takes.schema.yaml")
         }
         for _row in _read_rows(_dir / "cuts.tsv", "../schemas/cuts.schema.yaml"):
             if _row["take"] in _takes:
                 _takes[_row["take"]]["items"].append(_row["item_id"])
+                _takes[_row["take"]]["cuts"].append(
+                    f"{_row['item_id']} {_row['tc_in']} {_row['tc_out']}"
+                )
             # a cut naming an unknown take is reported, with its line, by the plan job
         SESSION[_sid][_pat] = _takes
 
@@ -95,6 +98,11 @@ def raw_file(speaker, pattern, take, kind):
 
 def take_items(speaker, pattern, take):
     return SESSION[speaker][pattern][take]["items"]
+
+
+def take_cuts(speaker, pattern, take):
+    """The take's cut rows as one string: a change to them re-runs that take alone."""
+    return ", ".join(SESSION[speaker][pattern][take]["cuts"])
 
 
 def item_files(speaker, pattern, take, kind, ext):

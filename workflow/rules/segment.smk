@@ -42,7 +42,14 @@ for _sid, _pat, _take in TAKES:
         name:
             f"segment_{_sid}_{_pat}_{_take}"
         input:
-            plan=f"results/{_sid}/{_pat}/plan.json",
+            # Each take job plans its own take (validating the whole cut list) and
+            # depends on no other take: the cut list is ancient (its mtime ignored) and the
+            # take's own cut rows are a param, so changing one cut re-runs only its take.
+            # The pattern's plan job still checks coverage and writes plan.json for QC.
+            cuts=ancient(f"{raw_dir(_sid, _pat)}/cuts.tsv"),
+            inventory=ancient(config["inventory"]),
+            probe=f"results/{_sid}/{_pat}/probe/{_take}.json",
+            sync=f"results/{_sid}/{_pat}/sync/{_take}.json",
             takes=f"{raw_dir(_sid, _pat)}/takes.tsv",
             dv=raw_file(_sid, _pat, _take, "dv"),
             c3d=raw_file(_sid, _pat, _take, "c3d"),
@@ -62,9 +69,14 @@ for _sid, _pat, _take in TAKES:
             runtime=60,
         params:
             take=_take,
+            cuts=take_cuts(_sid, _pat, _take),
+            speaker=_sid,
+            pattern=_pat,
             raw=lambda w, input: Path(input.takes).parent,
             out=lambda w, output: Path(output.video[0]).parent.parent,
         shell:
-            "corpus-tools segment --plan {input.plan} --take {params.take}"
+            "corpus-tools segment --plan-take --take {params.take}"
+            " --speaker {params.speaker} --pattern {params.pattern}"
+            " --inventory {input.inventory} --probe {input.probe} --sync {input.sync}"
             " --raw-dir {params.raw} --out-dir {params.out}"
             " --records {output.records} > {log} 2>&1"
