@@ -30,6 +30,24 @@ def shared_testdata() -> Path:
     return path
 
 
+SAMPLE_PATTERNS = ("full", "half", "forehead")
+
+
+@pytest.fixture(scope="session")
+def sample_session(tmp_path_factory) -> Path:
+    """The default sample session (seed 2004, every pattern), generated once per run.
+
+    The probe, plan and segment tests all read it; generating it per module would
+    multiply the suite's time by the number of modules.
+    """
+    from corpus_tools.sample.session import generate_session
+
+    root = tmp_path_factory.getbasetemp() / "sample-session-2004"
+    if not (root / "truth" / "session.json").is_file():  # generated atomically
+        generate_session(root, seed=2004, items="sample", patterns=SAMPLE_PATTERNS)
+    return root
+
+
 WORKFLOW_FILES = ("Snakefile", "workflow", "config", "manifests")
 
 

@@ -37,19 +37,6 @@ LAYOUT = REPO / "config" / "layouts" / "atr137.tsv"
 INVENTORY_PATH = REPO / "config" / "inventory.tsv"
 PATTERN = "full"
 SPEAKER = "SAMPLE"
-SAMPLE_PATTERNS = ("full", "half", "forehead")
-
-
-@pytest.fixture(scope="session")
-def sample_session(tmp_path_factory) -> Path:
-    """The default sample session, generated once per test run (shared with the probe
-    and segment tests through a fixed directory under the session's base temp)."""
-    from corpus_tools.sample.session import generate_session
-
-    root = tmp_path_factory.getbasetemp() / "sample-session-2004"
-    if not (root / "truth" / "session.json").is_file():  # generated atomically
-        generate_session(root, seed=2004, items="sample", patterns=SAMPLE_PATTERNS)
-    return root
 
 
 @pytest.fixture(scope="module")

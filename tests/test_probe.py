@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
+from conftest import SAMPLE_PATTERNS
 from corpus_tools.cli import main as cli_main
 from corpus_tools.errors import CorpusError
 from corpus_tools.io import dv
@@ -284,21 +285,6 @@ def test_layout_head_refs_are_forehead_markers():
     forehead = read_layout(LAYOUT).for_pattern("forehead")
     assert forehead.names == FOREHEAD
     assert forehead.names_with_role("head_ref") == FOREHEAD
-
-
-SAMPLE_PATTERNS = ("full", "half", "forehead")
-
-
-@pytest.fixture(scope="session")
-def sample_session(tmp_path_factory) -> Path:
-    """The default sample session, generated once per test run (shared by the probe,
-    plan and segment tests through a fixed directory under the session's base temp)."""
-    from corpus_tools.sample.session import generate_session
-
-    root = tmp_path_factory.getbasetemp() / "sample-session-2004"
-    if not (root / "truth" / "session.json").is_file():  # generated atomically
-        generate_session(root, seed=2004, items="sample", patterns=SAMPLE_PATTERNS)
-    return root
 
 
 def test_probe_reads_back_what_the_sample_wrote(sample_session):

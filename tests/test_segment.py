@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
+from conftest import SAMPLE_PATTERNS
 from corpus_tools import audio_cut
 from corpus_tools.cli import main as cli_main
 from corpus_tools.cuts import read_takes
@@ -39,23 +40,11 @@ REPO = Path(__file__).resolve().parents[1]
 LAYOUT = REPO / "config" / "layouts" / "atr137.tsv"
 INVENTORY = REPO / "config" / "inventory.tsv"
 SPEAKER = "SAMPLE"
-SAMPLE_PATTERNS = ("full", "half", "forehead")
+
 MAX_LAG_S = 0.5e-3
 EDGE_S = 0.5
 
 WORST: dict[str, float] = {}  # clip -> worst |lag| (s), printed at the end
-
-
-@pytest.fixture(scope="session")
-def sample_session(tmp_path_factory) -> Path:
-    """The default sample session, generated once per test run (shared with the probe
-    and plan tests through a fixed directory under the session's base temp)."""
-    from corpus_tools.sample.session import generate_session
-
-    root = tmp_path_factory.getbasetemp() / "sample-session-2004"
-    if not (root / "truth" / "session.json").is_file():  # generated atomically
-        generate_session(root, seed=2004, items="sample", patterns=SAMPLE_PATTERNS)
-    return root
 
 
 @pytest.fixture(scope="module")
