@@ -1,4 +1,4 @@
-"""Write config/inventory.tsv and config/layouts/atr137.tsv (run once; outputs are committed).
+"""Write config/inventory.tsv and config/layouts/atr137.tsv (outputs are committed).
 
 The tables are data, committed and reviewed as such; this script documents how the
 template head positions were made so they can be regenerated or edited consistently.
@@ -84,7 +84,9 @@ def layout_rows() -> list[dict[str, object]]:
     mid("lip_upper_mid", "lip", "face", -50)
     mid("lip_lower_mid", "lip", "face", -62)
     both("lip_corner_{s}", "lip", "face", 25, -56)
-    for i, (x, yu, yl) in enumerate([(8, -50.5, -61.5), (15, -51.5, -60), (21, -53.5, -58)], 1):
+    for i, (x, yu, yl) in enumerate(
+        [(8, -50.5, -61.5), (15, -51.5, -60), (21, -53.5, -58)], 1
+    ):
         both(f"lip_upper_{{s}}_{i}", "lip", "face", x, yu)
         both(f"lip_lower_{{s}}_{i}", "lip", "face", x, yl)
     # cheeks 36: 3 columns x 6 rows per side
@@ -96,7 +98,9 @@ def layout_rows() -> list[dict[str, object]]:
     # face contour 15: temples are head references
     mid("contour_chin", "contour", "face", -96)
     both("contour_{s}_temple", "contour", "head_ref", 68, 10)
-    for i, (x, y) in enumerate([(74, -8), (73, -28), (69, -48), (61, -66), (48, -80), (28, -91)], 1):
+    for i, (x, y) in enumerate(
+        [(74, -8), (73, -28), (69, -48), (61, -66), (48, -80), (28, -91)], 1
+    ):
         both(f"contour_{{s}}_{i}", "contour", "face", x, y)
     # jaw 10
     for i, (x, y) in enumerate([(9, -80), (20, -77), (32, -75), (44, -73), (53, -62)], 1):
@@ -105,7 +109,9 @@ def layout_rows() -> list[dict[str, object]]:
     mid("neck_ref_jugular", "neck", "neck_ref", -160)
     mid("neck_ref_sternum", "neck", "neck_ref", -185)
     both("neck_ref_{s}_clavicle", "neck", "neck_ref", 50, -168)
-    for i, (x, y) in enumerate([(12, -115), (30, -112), (18, -135), (38, -132), (50, -118)], 1):
+    for i, (x, y) in enumerate(
+        [(12, -115), (30, -112), (18, -135), (38, -132), (50, -118)], 1
+    ):
         both(f"neck_{{s}}_{i}", "neck", "neck", x, y)
 
     temple = next(m for m in markers if m[0] == "contour_l_temple")
@@ -113,8 +119,10 @@ def layout_rows() -> list[dict[str, object]]:
     rows = []
     for name, region, side, role, x, y in markers:
         in_half = side in ("l", "m") or role in ("head_ref", "neck_ref")
-        patterns = ["full"] + (["half"] if in_half else []) + (
-            ["forehead"] if region == "forehead" else []
+        patterns = (
+            ["full"]
+            + (["half"] if in_half else [])
+            + (["forehead"] if region == "forehead" else [])
         )
         rows.append(
             {
