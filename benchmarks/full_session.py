@@ -12,7 +12,8 @@ minutes), builds it with ``snakemake -c2`` in a scratch copy of the workflow, an
   directory and ``sha256sum`` of its files, and the ratio of the build to that floor;
 * the parse cost: ``snakemake --list-rules`` (parse only) and ``snakemake -n`` (parse and
   DAG) on the full-size session;
-* a no-op rebuild (nothing changed; "Nothing to be done" is checked) and an incremental
+* a no-op rebuild (nothing changed; "Nothing to be done" is checked; these quick
+  commands run ``--repeat`` times, 3 by default, and the median is kept) and an incremental
   rebuild after one cut's ``tc_out`` of one take moves by one frame (which jobs re-ran,
   why, and the time as a fraction of the full build); the corpus patch version is bumped
   with it, since the release refuses new content under an already released version;
@@ -201,6 +202,8 @@ def _corpus_tools_job(cmd: list[str]) -> tuple[str, str] | None:
         return None
     stage = cmd[idx + 1]
     args = cmd[idx + 2 :]
+    if stage == "qc":
+        return stage, ""  # one job per speaker and pattern; its arguments are lists
     for flag in ("--take", "--summary", "--records", "--receipt", "--out", "--figure"):
         if flag in args and args.index(flag) + 1 < len(args):
             value = args[args.index(flag) + 1]
@@ -485,7 +488,7 @@ def stage_table(jobs: list[dict[str, Any]], procs: list[ProcRecord]) -> dict[str
 
 
 _ORDER = ("sample", "probe", "sync", "plan", "segment", "reference", "normalize")
-_ORDER += ("facemap_figure", "facemap", "release")
+_ORDER += ("facemap_figure", "facemap", "qc", "release")
 
 
 def _stage_order(fam: str) -> int:
@@ -516,16 +519,31 @@ def job_stats(text: str) -> dict[str, int]:
 
 
 def job_reasons(text: str) -> dict[str, str]:
-    """``{rule: reason}`` of the jobs a (dry-)run lists (first reason per rule)."""
+    """``{rule: reason}`` of the jobs a (dry-)run lists (first reason per rule).
+
+    Read from the per-job blocks (``rule X:`` ... ``reason: ...``) and, for rules not
+    found there, from the dry run's closing "Reasons:" summary (reason, then the rules).
+    """
     reasons: dict[str, str] = {}
+    lines = text.splitlines()
+    if "Reasons:" in lines:
+        current = None
+        for line in lines[lines.index("Reasons:") + 1 :]:
+            if not line.startswith("    "):
+                break
+            if not line.startswith("        ") and line.rstrip().endswith(":"):
+                current = line.strip()[:-1]
+            elif current and line.startswith("        "):
+                for rule in line.strip().split(", "):
+                    reasons.setdefault(rule, current)
     rule = None
-    for line in text.splitlines():
+    for line in lines:
         match = re.match(r"^(?:local)?rule (\S+):$", line.strip())
         if match:
             rule = match.group(1)
             continue
         if rule and line.strip().startswith("reason:"):
-            reasons.setdefault(rule, line.strip()[len("reason:") :].strip()[:300])
+            reasons[rule] = line.strip()[len("reason:") :].strip()[:300]
             rule = None
     return reasons
 
@@ -574,14 +592,19 @@ def bump_version(wf: Path) -> str:
 
 
 def classify_rerun(stats: dict[str, int], take: str) -> dict[str, Any]:
-    """Split the re-run rules into the expected (that take, plan, release) and others."""
+    """Split the re-run rules into that take's jobs, pattern/corpus-level ones and others.
+
+    The pattern's ``plan`` reads the changed cut list and ``qc`` summarises the pattern;
+    ``release`` and ``all`` are the corpus. Any other take's job is unexpected.
+    """
     rules = {r: c for r, c in stats.items() if r != "total"}
     expected = {f"{fam}_{SPEAKER}_{PATTERN}_{take}" for fam in TAKE_FAMILIES}
-    allowed = expected | {"plan", "release", "all"}
+    level = {"plan", "qc", "release", "all"}
     return {
         "rules": rules,
         "jobs": stats.get("total", 0),
-        "unexpected": sorted(r for r in rules if r not in allowed),
+        "pattern_or_corpus_level": sorted(r for r in rules if r in level),
+        "unexpected": sorted(r for r in rules if r not in expected | level),
         "missing": sorted(expected - set(rules)),
     }
 
@@ -635,6 +658,10 @@ def print_report(fig: dict[str, Any]) -> None:
         f"load average during the build: min {fig['load']['min']:.2f} "
         f"mean {fig['load']['mean']:.2f} max {fig['load']['max']:.2f} "
         f"(2 cores, shared)"
+    )
+    print(
+        f"quick commands (snakemake --version, --list-rules, -n, no-op): median of "
+        f"{fig['options']['repeat']} runs"
     )
     print()
     print(f"{'figure':44s} {'value':>14s}")
@@ -709,6 +736,7 @@ def print_report(fig: dict[str, Any]) -> None:
     print()
     print(f"incremental change: {inc['change']}")
     print(f"re-run rules: {inc['rules']}")
+    print(f"pattern/corpus-level re-runs: {inc['pattern_or_corpus_level']}")
     if inc["unexpected"]:
         print(f"UNEXPECTED re-runs: {inc['unexpected']}")
         for rule in inc["unexpected"][:3]:
@@ -742,6 +770,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--raw", type=Path, help="reuse this generated raw session")
     parser.add_argument("--source", choices=("head", "worktree"), default="head")
     parser.add_argument("--cores", type=int, default=2)
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="runs of each quick command (median kept)"
+    )
     parser.add_argument(
         "--json",
         type=Path,
@@ -790,7 +821,12 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
             "python": platform.python_version(),
             "load_at_start": os.getloadavg(),
         },
-        "options": {"items": args.items, "seed": args.seed, "cores": args.cores},
+        "options": {
+            "items": args.items,
+            "seed": args.seed,
+            "cores": args.cores,
+            "repeat": args.repeat,
+        },
     }
     wf = work / "wf"
     fig["code"] = snapshot(wf, args.source)
@@ -851,18 +887,25 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
         cmd = [sm, *extra]
         return run(cmd, cwd=wf, env=env, log=logs / f"{name}.log", poller=poller)
 
+    def repeated(name: str, *extra: str) -> tuple[RunResult, float, list[float]]:
+        """Run a quick command ``--repeat`` times: the last result, median and all times."""
+        results = [snake(f"{name}.{i}", *extra) for i in range(args.repeat)]
+        for result in results:
+            _check(result, f"snakemake {' '.join(extra)}")
+        times = sorted(r.wall_s for r in results)
+        return results[-1], times[len(times) // 2], [r.wall_s for r in results]
+
     # parse cost
     _step("parse cost: snakemake --version, --list-rules, -n")
-    version = snake("version", "--version")
-    lst = snake("list_rules", "--list-rules")
-    _check(lst, "snakemake --list-rules")
-    dry = snake("dry_run", "-n")
-    _check(dry, "snakemake -n")
+    _, version_s, version_all = repeated("version", "--version")
+    lst, list_s, list_all = repeated("list_rules", "--list-rules")
+    dry, dry_s, dry_all = repeated("dry_run", "-n")
     planned = job_stats(Path(dry.log).read_text())
     fig["parse"] = {
-        "version_s": version.wall_s,
-        "list_rules_s": lst.wall_s,
-        "dry_run_s": dry.wall_s,
+        "version_s": version_s,
+        "list_rules_s": list_s,
+        "dry_run_s": dry_s,
+        "all_s": {"version": version_all, "list_rules": list_all, "dry_run": dry_all},
         "dry_run_jobs": planned.get("total"),
         "rules": len(Path(lst.log).read_text().split()),
     }
@@ -925,12 +968,14 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
 
     # dry run and no-op on the built session
     _step("snakemake -n and a no-op rebuild on the built session")
-    dry_built = snake("dry_run_built", "-n")
-    fig["parse"]["dry_run_built_s"] = dry_built.wall_s
-    noop = snake("noop", f"-c{args.cores}")
+    _, fig["parse"]["dry_run_built_s"], fig["parse"]["all_s"]["dry_run_built"] = repeated(
+        "dry_run_built", "-n"
+    )
+    noop, noop_s, noop_all = repeated("noop", f"-c{args.cores}")
     noop_text = Path(noop.log).read_text()
     fig["noop"] = {
-        "wall_s": noop.wall_s,
+        "wall_s": noop_s,
+        "all_s": noop_all,
         "returncode": noop.returncode,
         "nothing_to_do": "Nothing to be done" in noop_text,
         "job_stats": job_stats(noop_text),
