@@ -11,7 +11,17 @@ validate(config, "../schemas/config.schema.yaml")
 
 
 def _read_rows(path, schema):
-    """Rows of a TSV as dicts, each validated against a JSON schema (one row record)."""
+    """Rows of a TSV as dicts, each validated against a JSON schema (one row record).
+
+    One compiled validator per table: snakemake.utils.validate re-reads the schema on
+    every call (about 3 ms a row, seconds for an 875-item cut list at every parse).
+    """
+    import jsonschema
+
+    with open(
+        workflow.current_basedir.join(schema).get_path_or_uri(secret_free=True)
+    ) as f:
+        validator = jsonschema.Draft202012Validator(yaml.safe_load(f))
     with open(path, newline="", encoding="utf-8") as handle:
         rows = [
             row
@@ -19,10 +29,9 @@ def _read_rows(path, schema):
             if any((v or "").strip() for v in row.values())
         ]
     for number, row in enumerate(rows, start=2):
-        try:
-            validate(row, schema)
-        except Exception as exc:
-            raise ValueError(f"{path}: line {number}: {exc}") from None
+        error = jsonschema.exceptions.best_match(validator.iter_errors(row))
+        if error is not None:
+            raise ValueError(f"{path}: line {number}: {error.message}")
     return rows
 
 
