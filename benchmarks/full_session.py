@@ -652,7 +652,8 @@ def print_report(fig: dict[str, Any]) -> None:
     print(
         f"session: {fig['session']['takes']} takes, {fig['session']['items']} items, "
         f"{fig['session']['dv_min']:.1f} min of DV, raw {f['bytes'] / 1e9:.2f} GB "
-        f"({f['files']} files); generated in {fig['generate_s']} s"
+        f"({f['files']} files); "
+        + (f"generated in {fig['generate_s']:.0f} s" if fig["generate_s"] else "reused")
     )
     print(
         f"load average during the build: min {fig['load']['min']:.2f} "
