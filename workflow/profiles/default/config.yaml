@@ -4,3 +4,7 @@ printshellcmds: false
 rerun-incomplete: true
 keep-going: false
 latency-wait: 5
+# Snakemake 9 re-hashes every small input once per output after each job (145 inputs x
+# 290 outputs for a normalize job: tens of seconds); our jobs depend on their own inputs
+# only, so mtimes (and params) are enough to decide what to re-run.
+max-checksum-file-size: 0

@@ -8,3 +8,4 @@ default-resources:
   slurm_partition: "default"
   mem_mb: 2000
   runtime: 60
+max-checksum-file-size: 0
