@@ -182,3 +182,15 @@ def test_one_changed_cut_reruns_only_its_take(build):
         f"facemap_SAMPLE_full_{take}",
     }
     assert {"plan", "release"} <= jobs
+
+
+def test_committed_sample_tables_match_the_generator(build):
+    """The workflow plans the sample from config/sample/ before it exists: same tables."""
+    raw = _truth(build)
+    for pattern in ("full", "half", "forehead"):
+        for table in ("takes.tsv", "cuts.tsv"):
+            committed = REPO / "config/sample/SAMPLE" / pattern / table
+            assert (raw / pattern / table).read_bytes() == committed.read_bytes(), (
+                f"{committed.relative_to(REPO)} differs from what the generator wrote: "
+                "copy the generated table there"
+            )
