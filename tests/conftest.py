@@ -48,6 +48,43 @@ def sample_session(tmp_path_factory) -> Path:
     return root
 
 
+def truth_plan_inputs(
+    sample_session: Path, pattern: str, out: Path, layout: Path
+) -> tuple[list[Path], list[Path]]:
+    """Probe JSONs of a pattern's takes and sync JSONs made from the sample's *truth*.
+
+    Plan and segment tests use them so that what they measure is the cut itself, not the
+    sync estimate.
+    """
+    import csv
+    import json
+
+    from corpus_tools.cuts import read_takes
+    from corpus_tools.probe import probe_take
+
+    raw = sample_session / pattern
+    with (sample_session / "truth" / "sync.tsv").open(newline="") as handle:
+        rows = list(csv.DictReader(handle, delimiter="\t"))
+    probes, syncs = [], []
+    for take in read_takes(raw / "takes.tsv").values():
+        doc = probe_take(
+            take.take,
+            dv=raw / take.dv,
+            c3d=raw / take.c3d,
+            dat=raw / take.dat,
+            pattern=pattern,
+            layout=layout,
+        )
+        probes.append(out / f"{take.take}.probe.json")
+        probes[-1].write_text(json.dumps(doc))
+        row = next(r for r in rows if r["take"] == take.take)
+        sync = {"take": take.take, "dat": row["dat"]}
+        sync |= {"offset_s": float(row["offset_s"]), "drift_ppm": float(row["drift_ppm"])}
+        syncs.append(out / f"{take.take}.sync.json")
+        syncs[-1].write_text(json.dumps(sync))
+    return probes, syncs
+
+
 WORKFLOW_FILES = ("Snakefile", "workflow", "config", "manifests")
 
 

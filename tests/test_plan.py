@@ -8,7 +8,6 @@ copy links to them) and must be refused with a message naming the file, line and
 
 from __future__ import annotations
 
-import csv
 import json
 import re
 import shutil
@@ -17,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import truth_plan_inputs
 from corpus_tools.cli import main as cli_main
 from corpus_tools.cuts import read_cuts, read_takes
 from corpus_tools.errors import CorpusError
@@ -52,36 +52,8 @@ def truth(sample_session):
 @pytest.fixture(scope="module")
 def inputs(sample_session, tmp_path_factory):
     """Probe and (truth) sync JSON files of every take of the pattern."""
-    raw = sample_session / PATTERN
     out = tmp_path_factory.mktemp("plan-inputs")
-    probes, syncs = [], []
-    sync_rows = list(
-        csv.DictReader((sample_session / "truth" / "sync.tsv").open(), delimiter="\t")
-    )
-    for take in read_takes(raw / "takes.tsv").values():
-        doc = probe_take(
-            take.take,
-            dv=raw / take.dv,
-            c3d=raw / take.c3d,
-            dat=raw / take.dat,
-            pattern=PATTERN,
-            layout=LAYOUT,
-        )
-        probes.append(out / f"{take.take}.probe.json")
-        probes[-1].write_text(json.dumps(doc))
-        row = next(r for r in sync_rows if r["take"] == take.take)
-        syncs.append(out / f"{take.take}.sync.json")
-        syncs[-1].write_text(
-            json.dumps(
-                {
-                    "take": take.take,
-                    "dat": row["dat"],
-                    "offset_s": float(row["offset_s"]),
-                    "drift_ppm": float(row["drift_ppm"]),
-                }
-            )
-        )
-    return probes, syncs
+    return truth_plan_inputs(sample_session, PATTERN, out, LAYOUT)
 
 
 def _plan(raw: Path, inventory, probes, syncs):

@@ -14,7 +14,6 @@ then checked against its sources and the truth:
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 from pathlib import Path
@@ -23,16 +22,14 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from conftest import SAMPLE_PATTERNS
+from conftest import SAMPLE_PATTERNS, truth_plan_inputs
 from corpus_tools import audio_cut
 from corpus_tools.cli import main as cli_main
-from corpus_tools.cuts import read_takes
 from corpus_tools.errors import CorpusError
 from corpus_tools.inventory import read_inventory
 from corpus_tools.io.c3d import read_c3d
 from corpus_tools.io.dv import DV_FRAME_BYTES, read_dv_audio, read_frame_timecodes
 from corpus_tools.plan import index_by_take, make_plan, plan_json_text, read_plan
-from corpus_tools.probe import probe_take
 from corpus_tools.segment import RECORD_KEYS, clip_paths, segment_take
 from corpus_tools.timecode import audio_samples_for_frames, parse_timecode
 
@@ -52,29 +49,6 @@ def truth(sample_session):
     return json.loads((sample_session / "truth" / "session.json").read_text())
 
 
-def _inputs(sample_session: Path, pattern: str, out: Path) -> tuple[list[Path], list[Path]]:
-    raw = sample_session / pattern
-    rows = list(csv.DictReader((sample_session / "truth/sync.tsv").open(), delimiter="\t"))
-    probes, syncs = [], []
-    for take in read_takes(raw / "takes.tsv").values():
-        doc = probe_take(
-            take.take,
-            dv=raw / take.dv,
-            c3d=raw / take.c3d,
-            dat=raw / take.dat,
-            pattern=pattern,
-            layout=LAYOUT,
-        )
-        probes.append(out / f"{take.take}.probe.json")
-        probes[-1].write_text(json.dumps(doc))
-        row = next(r for r in rows if r["take"] == take.take)
-        sync = {"take": take.take, "dat": row["dat"]}
-        sync |= {"offset_s": float(row["offset_s"]), "drift_ppm": float(row["drift_ppm"])}
-        syncs.append(out / f"{take.take}.sync.json")
-        syncs[-1].write_text(json.dumps(sync))
-    return probes, syncs
-
-
 @pytest.fixture(scope="module")
 def built(sample_session, tmp_path_factory):
     """Plan and segment every take of every pattern; returns (plans, records, data)."""
@@ -82,7 +56,7 @@ def built(sample_session, tmp_path_factory):
     inventory = read_inventory(INVENTORY)
     plans, records = {}, {}
     for pattern in SAMPLE_PATTERNS:
-        probes, syncs = _inputs(sample_session, pattern, work)
+        probes, syncs = truth_plan_inputs(sample_session, pattern, work, LAYOUT)
         plan = make_plan(
             sample_session / pattern,
             speaker=SPEAKER,
