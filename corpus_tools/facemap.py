@@ -325,9 +325,9 @@ def map_motion(assignment: Assignment, motion_mm: np.ndarray) -> np.ndarray:
     Returns
     -------
     numpy.ndarray
-        Shape (n_frames, n_vertices, 3), float64, mm: Σ w_i m_i / Σ w_i over the
-        vertex's markers with data at that frame; NaN where none has data or the vertex
-        has no marker.
+        Shape (n_frames, n_vertices, 3), float64, C-contiguous, mm: Σ w_i m_i / Σ w_i
+        over the vertex's markers with data at that frame; NaN where none has data or
+        the vertex has no marker.
     """
     m = np.asarray(motion_mm, dtype=np.float64)
     if m.ndim != 3 or m.shape[1] != len(assignment.markers) or m.shape[2] != 3:
@@ -343,7 +343,8 @@ def map_motion(assignment: Assignment, motion_mm: np.ndarray) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         out = num / den[:, :, None]
     out[den <= _EPS] = np.nan
-    return out
+    # C order, so the reshapes downstream (table, PCA) are views, not copies
+    return np.ascontiguousarray(out)
 
 
 # --------------------------------------------------------------------------- inputs
@@ -390,6 +391,13 @@ _MARKER_COLUMNS = ("utterance_id", "frame", "time_s", "marker", "x", "y", "z", "
 def read_marker_frames(path: str | Path) -> MarkerFrames:
     """Read one utterance's normalized markers Parquet (the normalize stage's product).
 
+    The normalize stage writes a full grid, frame-major with the markers in layout order
+    in every frame; that layout is recognised and reshaped directly (a few array
+    comparisons, no sorting or hashing of the ~60k rows). Any other row order, or a
+    grid with holes, goes through the general path (markers in order of first
+    appearance, frames sorted; a (frame, marker) pair without a row is NaN); both give
+    the same arrays for the same rows.
+
     Raises
     ------
     CorpusError
@@ -400,13 +408,14 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
     if not path.is_file():
         raise CorpusError("markers file not found", path=path)
     try:
-        schema = pq.read_schema(path)
+        parquet = pq.ParquetFile(path)
+        schema = parquet.schema_arrow
     except (pa.ArrowInvalid, OSError) as exc:
         raise CorpusError(f"not a readable Parquet file ({exc})", path=path) from None
     missing = [c for c in _MARKER_COLUMNS if c not in schema.names]
     if missing:
         raise CorpusError(f"markers table lacks column(s) {', '.join(missing)}", path=path)
-    table = pq.read_table(path, columns=list(_MARKER_COLUMNS))
+    table = parquet.read(columns=list(_MARKER_COLUMNS))
     if table.num_rows == 0:
         raise CorpusError("markers table has no rows", path=path)
     utt = table.column("utterance_id").combine_chunks()
@@ -418,16 +427,26 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
         )
     frame = table.column("frame").to_numpy().astype(np.int64)
     time_s = table.column("time_s").to_numpy().astype(np.float64)
-    marker = table.column("marker").combine_chunks()
-    if pa.types.is_dictionary(
-        marker.type
-    ):  # re-encode: chunks may have had own dictionaries
-        marker = marker.cast(pa.string())
-    if marker.null_count:
-        raise CorpusError("markers table has rows without a marker name", path=path)
-    marker = pc.dictionary_encode(marker)
-    codes = marker.indices.to_numpy(zero_copy_only=False).astype(np.int64)
-    dictionary = marker.dictionary.to_pylist()
+    codes, dictionary = _marker_codes(table.column("marker"), path)
+    xyz = np.column_stack(
+        [table.column(c).to_numpy(zero_copy_only=False).astype(np.float64) for c in "xyz"]
+    )
+    valid = table.column("valid").to_numpy(zero_copy_only=False).astype(bool)
+    xyz[~valid] = np.nan
+    grid = _regular_grid(frame, codes)
+    if grid is not None:
+        n_frames, order = grid
+        names = [str(dictionary[c]) for c in order]
+        times = time_s.reshape(n_frames, order.size)
+        # a frame's time is its last row's, as in the general path's scatter
+        per_frame = times[:, -1].copy()
+        if not (np.abs(times - per_frame[:, None]) <= 1e-9).all():
+            raise CorpusError("a frame has rows with different time_s", path=path)
+        pos = xyz.reshape(n_frames, order.size, 3)
+        frames = frame[:: order.size]
+        return MarkerFrames(
+            str(uniq[0]), frames.astype(np.int32), per_frame, tuple(names), pos
+        )
     # markers in order of first appearance (the file's layout order)
     used, first = np.unique(codes, return_index=True)
     used = used[np.argsort(first)]
@@ -448,14 +467,55 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
             f"{int(frames[dup // len(names)])}",
             path=path,
         )
-    xyz = np.column_stack(
-        [table.column(c).to_numpy(zero_copy_only=False).astype(np.float64) for c in "xyz"]
-    )
-    valid = table.column("valid").to_numpy(zero_copy_only=False).astype(bool)
-    xyz[~valid] = np.nan
     pos = np.full((frames.size, len(names), 3), np.nan)
     pos[fcode, mcode] = xyz
     return MarkerFrames(str(uniq[0]), frames.astype(np.int32), times, tuple(names), pos)
+
+
+def _marker_codes(column: pa.ChunkedArray, path: Path) -> tuple[np.ndarray, list]:
+    """Integer codes (int64, one per row) and the distinct names they index.
+
+    A single dictionary chunk with distinct values (what pyarrow reads from a file
+    written with a dictionary column) is used as it is; anything else (plain strings,
+    several chunks with their own dictionaries) is re-encoded.
+    """
+    marker = column.combine_chunks()
+    if marker.null_count:
+        raise CorpusError("markers table has rows without a marker name", path=path)
+    if pa.types.is_dictionary(marker.type):
+        dictionary = marker.dictionary.to_pylist()
+        if (
+            column.num_chunks == 1
+            and pa.types.is_string(marker.type.value_type)
+            and len(set(dictionary)) == len(dictionary)
+        ):
+            codes = marker.indices.to_numpy(zero_copy_only=False)
+            return codes.astype(np.int64), dictionary
+        marker = marker.cast(pa.string())  # re-encode: chunks may have had own dictionaries
+    marker = pc.dictionary_encode(marker)
+    codes = marker.indices.to_numpy(zero_copy_only=False).astype(np.int64)
+    return codes, marker.dictionary.to_pylist()
+
+
+def _regular_grid(frame: np.ndarray, codes: np.ndarray) -> tuple[int, np.ndarray] | None:
+    """``(n_frames, marker codes of a frame)`` if the rows are a full frame-major grid.
+
+    That is: frame numbers non-decreasing and changing every M rows, and every frame
+    listing the same M distinct markers in the same order. None otherwise.
+    """
+    n = frame.size
+    steps = np.flatnonzero(frame[1:] != frame[:-1])
+    m = int(steps[0]) + 1 if steps.size else n
+    if n % m or not (frame[1:] >= frame[:-1]).all():
+        return None
+    n_frames = n // m
+    if steps.size != n_frames - 1 or not (steps == np.arange(m - 1, n - 1, m)).all():
+        return None
+    grid = codes.reshape(n_frames, m)
+    order = grid[0]
+    if np.unique(order).size != m or not (grid == order).all():
+        return None
+    return n_frames, order
 
 
 def read_rest_positions(
@@ -565,9 +625,10 @@ def marker_motion(
     position (its motion is unknown, so it carries none).
     """
     pos = frames.select(names)
-    rest = np.array(
-        [rest_mm.get(n, np.full(3, np.nan)) for n in names], dtype=np.float64
-    ).reshape(len(names), 3)
+    unknown = np.full(3, np.nan)
+    rest = np.array([rest_mm.get(n, unknown) for n in names], dtype=np.float64).reshape(
+        len(names), 3
+    )
     return pos - rest[None, :, :]
 
 
@@ -605,7 +666,7 @@ def vertex_motion_table(
     n_frames, n_vertices, _ = motion_mm.shape
     flat = motion_mm.reshape(-1, 3).astype(np.float32)
     columns = [
-        pa.array(np.full(n_frames * n_vertices, utterance_id, dtype=object), pa.string()),
+        _repeated_string(utterance_id, n_frames * n_vertices),
         pa.array(np.repeat(np.asarray(frames, dtype=np.int32), n_vertices)),
         pa.array(np.repeat(np.asarray(time_s, dtype=np.float64), n_vertices)),
         pa.array(np.tile(np.arange(n_vertices, dtype=np.int32), n_frames)),
@@ -619,6 +680,20 @@ def vertex_motion_table(
             {"corpus_tools.facemap": json.dumps(metadata, sort_keys=True)}
         )
     return pa.Table.from_arrays(columns, schema=schema)
+
+
+def _repeated_string(value: str, n: int) -> pa.StringArray:
+    """A string array of ``n`` copies of ``value``, built from its buffers.
+
+    Why: ``pa.array`` of an object array hashes nothing but still visits n Python
+    objects (~10 ms for the ~200k rows of an utterance); the offsets and the repeated
+    bytes are two numpy/bytes operations. Same values, same type, so the same Parquet.
+    """
+    raw = value.encode("utf-8")
+    if n * len(raw) >= 2**31:  # beyond 32-bit offsets: let pyarrow decide, as before
+        return pa.array(np.full(n, value, dtype=object), pa.string())
+    offsets = np.arange(n + 1, dtype=np.int32) * np.int32(len(raw))
+    return pa.StringArray.from_buffers(n, pa.py_buffer(offsets), pa.py_buffer(raw * n))
 
 
 def write_vertex_motion(table: pa.Table, path: str | Path) -> None:
@@ -688,7 +763,7 @@ def fill_for_playback(motion_mm: np.ndarray, time_s: np.ndarray) -> np.ndarray:
     before the first and after the last), and a vertex with no data at all stays at
     rest (0).
     """
-    out = np.array(motion_mm, dtype=np.float64, copy=True)
+    out = np.array(motion_mm, dtype=np.float64, copy=True, order="C")
     bad = ~np.isfinite(out).all(axis=2)  # (F, V)
     if not bad.any():
         return out

@@ -116,15 +116,7 @@ def pca_morph_clip(
     mean = x.mean(axis=0)
     xc = x - mean
     u, s, vt = _leading_svd(xc, max_components)
-    cap = s.size
-    residual = xc.copy()
-    k = cap
-    for i in range(cap):
-        residual -= np.outer(u[:, i] * s[i], vt[i])
-        err = np.sqrt((residual.reshape(n_frames, n_vertices, 3) ** 2).sum(axis=2)).max()
-        if err <= max_error_mm:
-            k = i + 1
-            break
+    k = _choose_rank(xc, u, s, vt, max_error_mm)
     a = u[:, :k] * s[:k]  # (F, K) weights in mm units
     lo = np.minimum(a.min(axis=0), 0.0)
     hi = np.maximum(a.max(axis=0), 0.0)
@@ -134,11 +126,72 @@ def pca_morph_clip(
     targets_m = (targets_mm / MM_PER_M).reshape(k + 1, n_vertices, 3).astype(np.float32)
     w = np.clip((a - lo) / width, 0.0, 1.0)
     weights = np.concatenate([np.ones((n_frames, 1)), w], axis=1).astype(np.float32)
-    err = np.sqrt(((reconstruct_mm(targets_m, weights) - d) ** 2).sum(axis=2))
+    err = _euclidean_mm(reconstruct_mm(targets_m, weights) - d)
     names = ("offset", *(f"pc{i + 1:02d}" for i in range(k)))
     return MorphClip(
         targets_m, weights, names, k, float(np.sqrt((err**2).mean())), float(err.max())
     )
+
+
+def _euclidean_mm(diff: np.ndarray) -> np.ndarray:
+    """Per-(frame, vertex) length of ``diff`` (F, V, 3) → (F, V).
+
+    ``sqrt(x² + y² + z²)`` summed left to right, bit for bit what ``(d**2).sum(axis=2)``
+    gives, without numpy's slow reduction over an axis of length 3.
+    """
+    sq = diff * diff
+    return np.sqrt(sq[:, :, 0] + sq[:, :, 1] + sq[:, :, 2])
+
+
+def _choose_rank(
+    xc: np.ndarray, u: np.ndarray, s: np.ndarray, vt: np.ndarray, max_error_mm: float
+) -> int:
+    """The smallest K whose rank-K residual has a maximum error <= ``max_error_mm``.
+
+    Returns ``s.size`` (the cap) when no K meets the bound. Checking every K by forming
+    its residual costs 16 passes over the (F, 3V) data, and on real markers every K
+    fails (their noise, ~0.2 mm, is above the usual 0.1 mm bound). So a K is first
+    tested against a lower bound that costs (K × K) work: the maximum over (frame,
+    vertex) of the Euclidean error is at least its RMS, and the residual's energy
+    ``‖xc - A_K V_K‖²`` follows from ``‖xc‖²``, ``diag(Aᵀ xc Vᵀ)`` and the Gram
+    matrices of A = U·S and V, all computed once. A K whose RMS exceeds the bound
+    by more than the rounding of that sum (a relative margin of 1e-6, far above it)
+    is refused without looking at the data; from the first K the bound cannot refuse,
+    the residual is formed and its maximum checked exactly as before, so the K chosen
+    is the same as a K-by-K search.
+
+    Parameters
+    ----------
+    xc
+        Shape (F, 3V): the centred displacements, mm.
+    u, s, vt
+        The leading singular triplets of ``xc`` (:func:`_leading_svd`): (F, C), (C,),
+        (C, 3V).
+    """
+    n_frames, width = xc.shape
+    n_vertices = width // 3
+    cap = s.size
+    a = u * s  # (F, C)
+    # energy of the rank-K residual, for K = 1..C: ‖xc‖² - 2 Σ_i<K d_i + Σ_i,j<K H_ij
+    d = np.einsum("fc,fc->c", a, xc @ vt.T)
+    h = (a.T @ a) * (vt @ vt.T)
+    lower = np.tril(h, -1)
+    grow = np.diag(h) + 2.0 * lower.sum(axis=1)  # what row/column K adds to Σ H
+    energy = float(np.einsum("ij,ij->", xc, xc)) - 2.0 * np.cumsum(d) + np.cumsum(grow)
+    rms = np.sqrt(np.maximum(energy, 0.0) / max(n_frames * n_vertices, 1))
+    refused = rms > max_error_mm * (1.0 + 1e-6)
+    first = int(np.argmin(refused)) if not refused.all() else cap
+    if first == cap:
+        return cap
+    residual = xc.copy()
+    for i in range(cap):
+        residual -= np.outer(u[:, i] * s[i], vt[i])
+        if i < first:
+            continue
+        err = _euclidean_mm(residual.reshape(n_frames, n_vertices, 3)).max()
+        if err <= max_error_mm:
+            return i + 1
+    return cap
 
 
 def _leading_svd(xc: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
