@@ -26,6 +26,7 @@ COMMANDS = (
     "normalize",
     "facemap",
     "reference",
+    "qc-take",
     "qc",
     "release",
     "verify",
@@ -47,10 +48,11 @@ def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=__version__)
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS if only is None else (only,):
+        module_name = f"corpus_tools.commands.{name.replace('-', '_')}"
         try:
-            module = importlib.import_module(f"corpus_tools.commands.{name}")
+            module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
-            if exc.name == f"corpus_tools.commands.{name}":
+            if exc.name == module_name:
                 continue
             raise
         module.add_parser(subparsers)

@@ -65,7 +65,12 @@ from corpus_tools.bag import (
     write_tag_files,
 )
 from corpus_tools.errors import CorpusError
-from corpus_tools.index import INDEX_NAME, build_utterance_index, write_index_parquet
+from corpus_tools.index import (
+    INDEX_NAME,
+    PATH_COLUMNS,
+    build_utterance_index,
+    write_index_parquet,
+)
 from corpus_tools.manifest import (
     MANIFEST_NAME,
     FileDigest,
@@ -367,6 +372,47 @@ def _staging_files(staging: Path) -> list[str]:
     return rels
 
 
+_CORE_PATHS = ("video_path", "audio_path", "mocap_path")
+"""Path columns every utterance must have (its clips); the others must be there for all
+utterances of a speaker and pattern or for none (the forehead pattern has no face)."""
+
+
+def _check_payload_complete(table: Any, staging: Path) -> None:
+    """Refuse a release with an utterance missing a file its pattern has.
+
+    A per-utterance file deleted from staging after its take job ran is not rebuilt by
+    Snakemake while the job's records are up to date, and the index would silently get a
+    null path: better to stop and say which file, and how to get it back.
+    """
+    rows = table.select(
+        [
+            "utterance_id",
+            "speaker",
+            "pattern",
+            "take",
+            "item_id",
+            *(c for c, _, _ in PATH_COLUMNS),
+        ]
+    ).to_pylist()
+    present: dict[tuple[str, str], set[str]] = {}
+    for row in rows:
+        have = {c for c, _, _ in PATH_COLUMNS if row[c] is not None}
+        present.setdefault((row["speaker"], row["pattern"]), set()).update(have)
+    for row in rows:
+        expected = set(_CORE_PATHS) | present[(row["speaker"], row["pattern"])]
+        lost = [c for c, _, _ in PATH_COLUMNS if c in expected and row[c] is None]
+        if lost:
+            col = dict((c, (sub, ext)) for c, sub, ext in PATH_COLUMNS)
+            sub, ext = col[lost[0]]
+            rel = f"{row['speaker']}/{row['pattern']}/{sub}/{row['item_id']}.{ext}"
+            raise CorpusError(
+                f"{row['utterance_id']} has no {sub} .{ext} file in staging (deleted after "
+                f"its take {row['take']} was built?); rebuild that take (e.g. delete its "
+                "records and run the workflow again)",
+                path=staging / rel,
+            )
+
+
 def _make_temp_dir(root_dir: Path, release_name: str) -> Path:
     """Create ``.<release>.<random>.part`` in ``root_dir`` (mode from the umask).
 
@@ -554,6 +600,7 @@ def assemble_release(
     if not records:
         raise CorpusError("no utterance records given: the index would be empty")
     table = build_utterance_index(records, data_dir=staging, texts=texts)
+    _check_payload_complete(table, staging)
     release_name = f"{name}-{version}"
     record_dir = Path(manifests_dir) / release_name
     tools = tool_versions() if tools is None else dict(tools)

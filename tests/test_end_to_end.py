@@ -156,7 +156,8 @@ def test_every_utterance_has_its_files_and_lengths_agree(build):
 
 
 def test_one_changed_cut_reruns_only_its_take(build):
-    """Jobs are per take: a changed cut re-runs that take's jobs, the plan, QC, release."""
+    """Jobs are per take: a changed cut re-runs that take's jobs (its QC summary too),
+    the plan, the pattern's QC and the release."""
     cuts = _truth(build) / "full" / "cuts.tsv"
     original = cuts.read_text()
     lines = original.splitlines()
@@ -175,13 +176,16 @@ def test_one_changed_cut_reruns_only_its_take(build):
         for line in (result.stdout + result.stderr).splitlines()
         if line.strip() and line.split()[-1].isdigit() and len(line.split()) == 2
     }
-    per_take = {j for j in jobs if j.startswith(("segment_", "normalize_", "facemap_"))}
+    per_take = {
+        j for j in jobs if j.startswith(("segment_", "normalize_", "facemap_", "qc_take_"))
+    }
     assert per_take == {
         f"segment_SAMPLE_full_{take}",
         f"normalize_SAMPLE_full_{take}",
         f"facemap_SAMPLE_full_{take}",
+        f"qc_take_SAMPLE_full_{take}",
     }
-    assert {"plan", "release"} <= jobs
+    assert {"plan", "qc", "release"} <= jobs
 
 
 def test_committed_sample_tables_match_the_generator(build):

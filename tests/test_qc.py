@@ -486,3 +486,98 @@ def test_command_bad_input_exit_2(
     err = capsys.readouterr().err
     assert str(bad) in err and "not valid JSON" in err
     assert not (tmp_path / "qc").exists()  # nothing written
+
+
+def _take_argv(argv: list[str], take: str, out: Path) -> list[str]:
+    """The ``qc-take`` argv of one take of a ``_session`` qc argv."""
+    records = argv[argv.index("--records") + 1 : argv.index("--sync")]
+    layout = argv[argv.index("--layout") + 1]
+    data = argv[argv.index("--data-dir") + 1]
+    pattern = argv[argv.index("--pattern") + 1]
+    take_records = [r for r in records if Path(r).name.startswith(f"{take}.")]
+    return [
+        "qc-take",
+        "--speaker",
+        "S",
+        "--pattern",
+        pattern,
+        "--take",
+        take,
+        "--layout",
+        layout,
+        "--records",
+        *take_records,
+        "--data-dir",
+        data,
+        "--out",
+        str(out),
+    ]
+
+
+@pytest.mark.parametrize("pattern", ["full", "forehead"])
+def test_take_summaries_give_the_same_report(
+    tmp_path: Path, pattern: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Per-take summaries merged by qc == qc reading every utterance itself."""
+    from corpus_tools import qc_summary
+    from corpus_tools.commands.qc import OUTPUTS
+
+    argv = _session(tmp_path, pattern)
+    assert cli.main(argv) == 0
+    direct = {n: (tmp_path / "qc" / n).read_bytes() for n in OUTPUTS}
+    summaries = []
+    for take in ("t1", "t2"):
+        out = tmp_path / "summaries" / f"{take}.json"
+        assert cli.main(_take_argv(argv, take, out)) == 0
+        summaries.append(out)
+    # the 3-frame lip gap of each utterance is counted once per take
+    lay = read_layout(LAYOUT_PATH).for_pattern(pattern)
+    gap_region = (
+        lay.markers[lay.names.index("lip_lower_mid")].region
+        if "lip_lower_mid" in lay.names
+        else lay.markers[0].region
+    )
+    for path in summaries:
+        s = qc_summary.read_summary(path)
+        assert len(s.utterances) == 1 and s.utterances[0].head_moved_mm > 0
+        gaps = {g.region: g for g in s.gaps}
+        assert gaps[gap_region].n_gaps == 1 and gaps[gap_region].gap_lengths == ((3, 1),)
+    out_dir = tmp_path / "qc2"
+    argv2 = [*argv[: argv.index("--out-dir")], "--out-dir", str(out_dir)]
+    argv2 += ["--take-summaries", *map(str, summaries)]
+    assert cli.main(argv2) == 0
+    for name in OUTPUTS:
+        if name.endswith(".html"):
+            assert (out_dir / name).read_bytes() == direct[name], name
+        else:
+            assert (out_dir / name).stat().st_size > 0
+    assert "figures show" in capsys.readouterr().out
+
+
+def test_take_summaries_bad_input(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = _session(tmp_path, "full")
+    one = tmp_path / "summaries" / "t1.json"
+    assert cli.main(_take_argv(argv, "t1", one)) == 0
+    base = [*argv[: argv.index("--out-dir")], "--out-dir", str(tmp_path / "qc")]
+    # an utterance of the records (t2's) is in no summary
+    assert cli.main([*base, "--take-summaries", str(one)]) == 2
+    assert "in no QC take summary" in capsys.readouterr().err
+    # the same take twice
+    assert cli.main([*base, "--take-summaries", str(one), str(one)]) == 2
+    assert "more than one QC take summary" in capsys.readouterr().err
+    # not a summary
+    junk = tmp_path / "summaries" / "junk.json"
+    junk.write_text('{"format": "something else"}', encoding="utf-8")
+    assert cli.main([*base, "--take-summaries", str(junk)]) == 2
+    err = capsys.readouterr().err
+    assert str(junk) in err and "not a QC take summary" in err
+    # a take with no utterance in its records
+    t9 = _take_argv(argv, "t1", tmp_path / "summaries" / "t9.json")
+    t9[t9.index("--take") + 1] = "t9"
+    assert cli.main(t9) == 2
+    assert "no utterance of take 't9'" in capsys.readouterr().err
+    assert (
+        not (tmp_path / "qc").exists() and not (tmp_path / "summaries" / "t9.json").exists()
+    )

@@ -455,3 +455,21 @@ def test_release_is_readable_and_deterministic_across_processes(tmp_path):
         assert (other / name).read_bytes() == (inproc.release_dir / name).read_bytes()
     done = json.loads(receipt.read_text())
     assert done["status"] == "created" and done["root_sha256"] == inproc.root_sha256
+
+
+def test_release_refuses_a_payload_file_deleted_from_staging(tmp_path):
+    """One utterance lacking a file the others of its pattern have: refused, named."""
+    staging, records = make_staging(tmp_path)
+    lost = staging / "F01" / "half" / "markers" / "a02.parquet"
+    lost.unlink()
+    with pytest.raises(CorpusError, match=r"F01-half-a02 has no markers \.parquet") as exc:
+        build(tmp_path, staging, records)
+    assert str(lost) in str(exc.value) and "half_t1" in str(exc.value)
+    assert not (tmp_path / "corpus").exists() or not any((tmp_path / "corpus").iterdir())
+    # a clip (video, audio, mocap) is needed even when no utterance of the pattern has it
+    for item in ITEMS:
+        (staging / "M02" / "forehead" / "audio" / f"{item}.wav").unlink()
+    lost.parent.mkdir(parents=True, exist_ok=True)
+    lost.write_bytes(b"back")
+    with pytest.raises(CorpusError, match=r"M02-forehead-a01 has no audio \.wav"):
+        build(tmp_path, staging, records)

@@ -1,8 +1,11 @@
 """``corpus-tools qc``: the QC tables and figures of one speaker and pattern.
 
 One call per speaker and pattern (the workflow's ``qc`` job) reads the take records, the
-sync results, the coverage table and every utterance's clip C3D, head pose and markers
-Parquet (one utterance at a time), and writes into ``--out-dir``:
+sync results, the coverage table and the per-take summaries of ``corpus-tools qc-take``
+(gap counts per region, head motion per utterance; without ``--take-summaries`` it
+computes them here, reading every utterance's clip C3D, head pose and markers Parquet one
+at a time), then the products of the one utterance its figures show, and writes into
+``--out-dir``:
 
 ============================  ===================================================
 ``coverage.html``             inventory coverage per category (if ``--coverage``)
@@ -30,7 +33,7 @@ import argparse
 import time
 from pathlib import Path
 
-from corpus_tools import qc, qc_figures
+from corpus_tools import qc, qc_figures, qc_summary
 from corpus_tools.errors import CorpusError
 from corpus_tools.layout import PATTERNS, read_layout
 
@@ -76,6 +79,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         metavar="DIR",
         help="the pattern's products: DIR/{mocap,headpose,markers}/<item>.*",
     )
+    p.add_argument(
+        "--take-summaries",
+        nargs="+",
+        metavar="SUMMARY.json",
+        help="per-take summaries from `corpus-tools qc-take` (default: read every "
+        "utterance's products here)",
+    )
     p.add_argument("--out-dir", required=True, metavar="DIR")
     p.add_argument(
         "--max-gap-s",
@@ -118,29 +128,49 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"qc {name}: {len(rows)} utterances, {len(syncs)} takes", flush=True)
 
-    gaps: dict[str, qc.GapCounts] = {}
-    best: tuple[float, qc.HeadMotion, qc.Trajectories] | None = None
-    for i, row in enumerate(rows, start=1):
-        data = qc.read_utterance(args.data_dir, row, lay, has_markers=has_markers)
-        gaps = qc.merge_gap_counts(gaps, data.gap_counts())
-        moved = qc.head_motion_mm(data.pose)
-        chosen = (
-            row.item_id == args.trajectory_item
-            if args.trajectory_item
-            else best is None or moved > best[0]
-        )
-        if chosen:
-            motion = qc.relative_head_motion(data.pose, row.utterance_id)
-            best = (moved, motion, qc.trajectories(data, markers))
-        print(
-            f"[{i}/{len(rows)}] {row.utterance_id}: {row.n_mocap_frames} frames, "
-            f"head moved {moved:.1f} mm",
-            flush=True,
-        )
-    assert best is not None  # rows is not empty
-    moved, motion, traj = best
+    if args.take_summaries:
+        summary = qc_summary.merge(qc_summary.read_summary(p) for p in args.take_summaries)
+        if (summary.speaker, summary.pattern) != (args.speaker, args.pattern):
+            raise CorpusError(
+                f"the QC take summaries are of {summary.speaker} {summary.pattern}, "
+                f"not {name}",
+                path=args.take_summaries[0],
+            )
+        missing = {r.utterance_id for r in rows} - {
+            u.utterance_id for u in summary.utterances
+        }
+        if missing:
+            raise CorpusError(
+                f"{len(missing)} utterance(s) of the records are in no QC take summary, "
+                f"e.g. {sorted(missing)[0]}",
+                path=args.take_summaries[0],
+            )
+    else:
+        parts, done = [], 0
+        for take in dict.fromkeys(r.take for r in rows):
+            of_take = [r for r in rows if r.take == take]
+            parts.append(
+                qc_summary.summarize(
+                    args.speaker,
+                    args.pattern,
+                    take,
+                    of_take,
+                    args.data_dir,
+                    lay,
+                    progress=lambda line: print(line, flush=True),
+                    counter=(done, len(rows)),
+                )
+            )
+            done += len(of_take)
+        summary = qc_summary.merge(parts)
+    shown = _shown_utterance(rows, summary, args.trajectory_item)
+    data = qc.read_utterance(args.data_dir, shown, lay, has_markers=has_markers)
+    moved = qc.head_motion_mm(data.pose)
+    motion = qc.relative_head_motion(data.pose, shown.utterance_id)
+    traj = qc.trajectories(data, markers)
+    print(f"qc {name}: figures show {shown.utterance_id} (head moved {moved:.1f} mm)")
     fill = qc.fillable_frames(args.max_gap_s)
-    counts = list(gaps.values())
+    counts = list(summary.gaps)
 
     out = Path(args.out_dir)
     if coverage is not None:
@@ -186,3 +216,15 @@ def run(args: argparse.Namespace) -> int:
     )
     print(f"qc {name}: wrote {out} in {time.perf_counter() - t0:.1f} s", flush=True)
     return 0
+
+
+def _shown_utterance(
+    rows: list[qc.UtteranceRow], summary: qc_summary.TakeSummary, item: str | None
+) -> qc.UtteranceRow:
+    """The utterance of the head-pose and trajectory figures: ``item``, or the one whose
+    head moved most (the first of equals, in record order)."""
+    if item:
+        return next(r for r in rows if r.item_id == item)
+    moved = {u.utterance_id: u.head_moved_mm for u in summary.utterances}
+    best = max(range(len(rows)), key=lambda i: (moved.get(rows[i].utterance_id, 0.0), -i))
+    return rows[best]

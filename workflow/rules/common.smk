@@ -142,19 +142,6 @@ def record_files():
     return files
 
 
-def payload_files():
-    files = []
-    for sid, pattern, take in TAKES:
-        for kind, ext in (("video", "dv"), ("audio", "wav"), ("mocap", "c3d")):
-            files += item_files(sid, pattern, take, kind, ext)
-        files += item_files(sid, pattern, take, "headpose", "parquet")
-        if has_face(pattern):
-            files += item_files(sid, pattern, take, "markers", "parquet")
-            files += item_files(sid, pattern, take, "face", "parquet")
-            files += item_files(sid, pattern, take, "face", "glb")
-    return files
-
-
 def release_receipt():
     return f"results/release/{RELEASE_NAME}.json"
 
@@ -206,12 +193,11 @@ QC_FILES = (
 """What `corpus-tools qc` writes per speaker and pattern, in results/<spk>/<pattern>/qc/."""
 
 
-def pattern_files(speaker, pattern, kind, ext):
-    """Per-utterance product files of every take of a speaker's pattern."""
+def qc_take_record_files(speaker, pattern, take):
+    """The records of one take's segment and normalize jobs (what its QC summary reads)."""
     return [
-        path
-        for take in takes_of(speaker, pattern)
-        for path in item_files(speaker, pattern, take, kind, ext)
+        f"results/{speaker}/{pattern}/records/{take}.{stage}.json"
+        for stage in ("segment", "normalize")
     ]
 
 

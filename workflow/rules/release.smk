@@ -6,7 +6,11 @@
 
 rule release:
     input:
-        payload=payload_files(),
+        # The take records stand for the payload: the take jobs declare every file and
+        # write their records last. Listing the ~7 files per utterance here again would
+        # change nothing (Snakemake does not rebuild a deleted intermediate file while
+        # what depends on it is up to date; the release refuses a payload file missing
+        # from staging) and cost ~1 s of DAG building in every run at full size.
         records=record_files(),
         figures=report_figures(),
     output:
@@ -20,7 +24,7 @@ rule release:
         mem_mb=2000,
         runtime=60,
     params:
-        staging=lambda w, input: Path(input.payload[0]).parents[3],
+        staging=DATA,
         name=config["corpus"]["name"],
         version=config["corpus"]["version"],
         root=config["corpus"].get("root", "corpus"),

@@ -1,5 +1,38 @@
-# QC for `snakemake --report`: one job per speaker and pattern reads the take records,
-# syncs and per-utterance products and writes HTML tables and PNG figures.
+# QC for `snakemake --report`: one job per take reads the take's per-utterance products
+# once and writes a small summary (gap counts per region, head motion); one job per
+# speaker and pattern merges them with the take records and syncs into HTML tables and
+# PNG figures (reading the products of the one utterance its figures show).
+
+
+for _sid, _pat, _take in TAKES:
+
+    rule:
+        name:
+            f"qc_take_{_sid}_{_pat}_{_take}"
+        input:
+            # the records are written last by the jobs that write the products, so they
+            # stand for the take's clips, head poses and markers (fewer files to track)
+            records=qc_take_record_files(_sid, _pat, _take),
+        output:
+            f"results/{_sid}/{_pat}/qc/takes/{_take}.json",
+        log:
+            f"logs/{_sid}/{_pat}/qc/{_take}.log",
+        benchmark:
+            f"results/benchmarks/{_sid}/{_pat}/qc/{_take}.tsv"
+        threads: 1
+        resources:
+            mem_mb=1000,
+            runtime=30,
+        params:
+            speaker=_sid,
+            pattern=_pat,
+            take=_take,
+            layout=SPEAKERS[_sid]["layout"],
+            data=f"{DATA}/{_sid}/{_pat}",
+        shell:
+            "corpus-tools qc-take --speaker {params.speaker} --pattern {params.pattern}"
+            " --take {params.take} --layout {params.layout} --records {input.records}"
+            " --data-dir {params.data} --out {output} > {log} 2>&1"
 
 
 rule qc:
@@ -10,12 +43,9 @@ rule qc:
             take=takes_of(w.speaker, w.pattern),
         ),
         coverage="results/{speaker}/{pattern}/coverage.tsv",
-        clips=lambda w: pattern_files(w.speaker, w.pattern, "mocap", "c3d"),
-        headpose=lambda w: pattern_files(w.speaker, w.pattern, "headpose", "parquet"),
-        markers=lambda w: (
-            pattern_files(w.speaker, w.pattern, "markers", "parquet")
-            if has_face(w.pattern)
-            else []
+        summaries=lambda w: expand(
+            "results/{{speaker}}/{{pattern}}/qc/takes/{take}.json",
+            take=takes_of(w.speaker, w.pattern),
         ),
     output:
         coverage=report(
@@ -83,11 +113,12 @@ rule qc:
         runtime=30,
     params:
         layout=lambda w: SPEAKERS[w.speaker]["layout"],
-        data=lambda w, input: Path(input.headpose[0]).parents[1],
+        data=lambda w: f"{DATA}/{w.speaker}/{w.pattern}",
         out=lambda w, output: Path(output.sync).parent,
         max_gap=config["normalize"]["max_gap_s"],
     shell:
         "corpus-tools qc --speaker {wildcards.speaker} --pattern {wildcards.pattern}"
         " --layout {params.layout} --records {input.records} --sync {input.syncs}"
-        " --coverage {input.coverage} --data-dir {params.data}"
+        " --coverage {input.coverage} --take-summaries {input.summaries}"
+        " --data-dir {params.data}"
         " --max-gap-s {params.max_gap} --out-dir {params.out} > {log} 2>&1"

@@ -8,3 +8,7 @@ latency-wait: 5
 # 290 outputs for a normalize job: tens of seconds); our jobs depend on their own inputs
 # only, so mtimes (and params) are enough to decide what to re-run.
 max-checksum-file-size: 0
+# No conda environments or containers here (pip with pinned constraints), so the
+# software-env trigger has nothing to detect; skipping it saves a pass over the metadata
+# of every output (~0.3 s of a no-op run at full size).
+rerun-triggers: [mtime, params, input, code]

@@ -9,3 +9,4 @@ default-resources:
   mem_mb: 2000
   runtime: 60
 max-checksum-file-size: 0
+rerun-triggers: [mtime, params, input, code]
