@@ -64,6 +64,7 @@ from corpus_tools.bag import (
     verify_release,
     write_tag_files,
 )
+from corpus_tools.digest_cache import DigestCache
 from corpus_tools.errors import CorpusError
 from corpus_tools.index import (
     INDEX_NAME,
@@ -551,6 +552,7 @@ def assemble_release(
     date: str | None = None,
     mode: Mode = "release",
     tools: Mapping[str, str] | None = None,
+    digest_cache: str | os.PathLike[str] | None = None,
 ) -> ReleaseResult:
     """Build ``<corpus_root>/<name>-<version>/`` and its record in ``manifests_dir``.
 
@@ -578,6 +580,10 @@ def assemble_release(
         (no release dir). ``check``: compare with the committed record, write nothing.
     tools
         Tool versions for bag-info and the record; default :func:`tool_versions`.
+    digest_cache
+        A :class:`~corpus_tools.digest_cache.DigestCache` file: files whose inode, size
+        and modification time are unchanged since the last release are not hashed again
+        (an incremental rebuild re-hashes only what its jobs rewrote). None hashes all.
 
     Returns
     -------
@@ -609,11 +615,12 @@ def assemble_release(
         bag_info_extra=bag_info_extra,
     )  # fmt: skip
     payload = [f"data/{rel}" for rel in rels] + [f"data/{INDEX_NAME}"]
+    cache = DigestCache(digest_cache)
 
     if mode != "release":
         with tempfile.TemporaryDirectory(prefix="corpus-index-") as td:
             write_index_parquet(table, Path(td) / INDEX_NAME)
-            digests = {f"data/{k}": v for k, v in hash_files(staging, rels).items()}
+            digests = {f"data/{k}": v for k, v in cache.hash_files(staging, rels).items()}
             digests[f"data/{INDEX_NAME}"] = hash_files(td, [INDEX_NAME])[INDEX_NAME]
         content = _content(dict(sorted(digests.items())), **common)
         diff = _record_diff(record_dir, content.entries)
@@ -629,6 +636,7 @@ def assemble_release(
                 _refuse_changed_version(version, record_dir, diff)
             _write_record(record_dir, content)
             status = "recorded"
+        cache.save()
         return _result(name, version, status, None, record_dir, content, table, None,
                        None if diff is None or diff.identical else diff)  # fmt: skip
 
@@ -644,7 +652,7 @@ def assemble_release(
         transfer = _populate(staging, rels, tmp / "data")
         write_index_parquet(table, tmp / "data" / INDEX_NAME)
         _make_readable(tmp / "data", payload)
-        content = _content(hash_files(tmp, payload), **common)
+        content = _content(cache.hash_files(tmp, payload), **common)
         diff = _record_diff(record_dir, content.entries)
         if diff is not None and not diff.identical:
             _refuse_changed_version(version, record_dir, diff)
@@ -664,6 +672,7 @@ def assemble_release(
         if tmp.exists():
             shutil.rmtree(tmp)
     _write_record(record_dir, content)
+    cache.save()
     return _result(name, version, status, target, record_dir, content, table, how, None)
 
 

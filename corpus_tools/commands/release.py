@@ -53,6 +53,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--receipt", metavar="FILE.json",
         help="also write the result (status, root hash, counts) as JSON, e.g. for a rule",
     )  # fmt: skip
+    p.add_argument(
+        "--digest-cache", metavar="FILE.tsv",
+        help="reuse the SHA-256 of files unchanged (inode, size, mtime) since the last "
+        "run, kept in this file (default: hash every file)",
+    )  # fmt: skip
     mode = p.add_mutually_exclusive_group()
     mode.add_argument(
         "--check-only", action="store_true",
@@ -85,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
         bag_info_extra=extra,
         date=args.date,
         mode=mode,
+        digest_cache=args.digest_cache,
     )
     print(result.summary())
     if args.receipt:

@@ -25,6 +25,9 @@ rule release:
         runtime=60,
     params:
         staging=DATA,
+        # file hashes reused when inode, size and mtime are unchanged (a cache, not an
+        # output: an incremental rebuild re-hashes only the files its jobs rewrote)
+        digests="results/release/digests.tsv",
         name=config["corpus"]["name"],
         version=config["corpus"]["version"],
         root=config["corpus"].get("root", "corpus"),
@@ -38,4 +41,5 @@ rule release:
         "corpus-tools release --staging {params.staging} --records {input.records}"
         " --corpus-root {params.root} --name {params.name} --version {params.version}"
         " --manifests-dir manifests {params.texts} {params.date}"
+        " --digest-cache {params.digests}"
         " --receipt {output} > {log} 2>&1"
