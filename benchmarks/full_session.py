@@ -89,7 +89,7 @@ TARGET_NOOP_S = 5.0
 TARGET_INCREMENTAL_FRACTION = 0.10
 TARGET_PEAK_RSS_MB = 1536.0
 #: per-take job families (rule name = <family>_<speaker>_<pattern>_<take>)
-TAKE_FAMILIES = ("segment", "normalize", "facemap")
+TAKE_FAMILIES = ("segment", "normalize", "facemap", "qc_take")
 
 
 # ----------------------------------------------------------------------------- running
@@ -488,7 +488,7 @@ def stage_table(jobs: list[dict[str, Any]], procs: list[ProcRecord]) -> dict[str
 
 
 _ORDER = ("sample", "probe", "sync", "plan", "segment", "reference", "normalize")
-_ORDER += ("facemap_figure", "facemap", "qc", "release")
+_ORDER += ("facemap_figure", "facemap", "qc_take", "qc", "release")
 
 
 def _stage_order(fam: str) -> int:
@@ -499,7 +499,7 @@ def _proc_family(rec: ProcRecord) -> str:
     """The rule family of a polled process (``facemap --figure`` alone: the figure rule)."""
     if rec.stage == "facemap" and rec.key.endswith(".png"):
         return "facemap_figure"
-    return rec.stage
+    return rec.stage.replace("-", "_")  # qc-take: the qc_take rules
 
 
 def job_stats(text: str) -> dict[str, int]:

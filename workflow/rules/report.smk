@@ -16,9 +16,9 @@ for _sid, _pat, _take in TAKES:
         output:
             f"results/{_sid}/{_pat}/qc/takes/{_take}.json",
         log:
-            f"logs/{_sid}/{_pat}/qc/{_take}.log",
+            f"logs/{_sid}/{_pat}/qc_take/{_take}.log",
         benchmark:
-            f"results/benchmarks/{_sid}/{_pat}/qc/{_take}.tsv"
+            f"results/benchmarks/{_sid}/{_pat}/qc_take/{_take}.tsv"
         threads: 1
         resources:
             mem_mb=1000,
