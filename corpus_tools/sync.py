@@ -68,7 +68,7 @@ from typing import Protocol
 import numpy as np
 import soxr
 from scipy import fft as sfft
-from scipy import signal, stats
+from scipy import special
 
 from corpus_tools.errors import CorpusError
 from corpus_tools.io import wav
@@ -87,6 +87,10 @@ __all__ = [
 BLOCK_FRAMES = 1 << 18
 _COARSE_TOL_S = 5e-3  # assumed accuracy of a checked coarse segment lag (s)
 _SUBWINDOWS = 4  # sub-windows per window in the drift-scanned candidate check
+_PASS1_WINDOWS = 64  # windows (spread along the take) measured by the wide first pass
+# soxr quality of the windows' drift correction: HQ is 20-bit, far below the noise of
+# any window, and 1.5x faster than VHQ (28-bit)
+_RESAMPLE_QUALITY = "HQ"
 
 
 # --------------------------------------------------------------------------- types
@@ -271,11 +275,13 @@ class AudioSource(Protocol):
         ...
 
     def iter_blocks(self, block_frames: int) -> Iterator[np.ndarray]:
-        """All frames as ``(k, channels)`` float blocks, in order."""
+        """All frames as ``(k, channels)`` blocks, in order: floats, or int16 (full
+        scale 32768)."""
         ...
 
     def read(self, start: int, stop: int) -> np.ndarray:
-        """Frames ``[start, stop)`` (inside the source) as ``(k, channels)`` floats."""
+        """Frames ``[start, stop)`` (inside the source) as ``(k, channels)`` floats or
+        int16."""
         ...
 
 
@@ -315,31 +321,126 @@ class WavAudio:
         return self.frames
 
     def iter_blocks(self, block_frames: int) -> Iterator[np.ndarray]:
-        yield from wav.iter_blocks(self.path, block_frames)
+        # int16 as stored: converting only the channel used is 3x cheaper than floats
+        yield from wav.iter_blocks(self.path, block_frames, dtype="int16")
 
     def read(self, start: int, stop: int) -> np.ndarray:
-        return wav.read_range(self.path, start, stop)
+        return wav.read_range(self.path, start, stop, dtype="int16")
 
 
 def _as_float(x: np.ndarray) -> np.ndarray:
     """Samples as float32 in [-1, 1): int16 is scaled by 1/32768."""
     x = np.asarray(x)
     if x.dtype == np.int16:
-        return x.astype(np.float32) / np.float32(32768.0)
+        y = x.astype(np.float32)
+        y *= np.float32(1.0 / 32768.0)  # exact: a power of two
+        return y
     return x.astype(np.float32, copy=False)
 
 
 def _mono(block: np.ndarray, channel: int | None) -> np.ndarray:
-    """``(k,)`` float32 from a ``(k,)`` or ``(k, c)`` block: one channel or the mean."""
-    x = _as_float(block)
+    """``(k,)`` float32 from a ``(k,)`` or ``(k, c)`` block: one channel or the mean.
+
+    The mean is float32 ``(x0 + x1) / 2`` for two channels; of int16 samples it is
+    formed exactly in integers first (the same float32 values, 5x cheaper than a
+    float ``mean`` over the channel axis).
+    """
+    x = np.asarray(block)
+    if x.ndim == 2 and channel is not None:
+        x = x[:, min(channel, x.shape[1] - 1)]  # pick before converting
     if x.ndim == 1:
-        return x
-    if channel is None:
-        return x.mean(axis=1, dtype=np.float32)
-    return np.ascontiguousarray(x[:, min(channel, x.shape[1] - 1)])
+        return np.ascontiguousarray(_as_float(x))
+    if x.shape[1] == 2 and x.dtype == np.int16:
+        y = (x[:, 0].astype(np.int32) + x[:, 1]).astype(np.float32)
+        y *= np.float32(0.5 / 32768.0)  # exact: a power of two
+        return y
+    x = _as_float(x)
+    if x.shape[1] == 2:
+        y = x[:, 0] + x[:, 1]
+        y *= np.float32(0.5)
+        return y
+    return x.mean(axis=1, dtype=np.float32)
 
 
 # --------------------------------------------------------------------------- streaming
+
+
+def _firwin(
+    numtaps: int,
+    cutoff_hz: float | Sequence[float],
+    rate_hz: float,
+    *,
+    pass_zero: bool = True,
+    kaiser_beta: float | None = None,
+) -> np.ndarray:
+    """Windowed-sinc linear-phase FIR, as ``scipy.signal.firwin`` designs it (float64).
+
+    Low-pass (``pass_zero``, one cut-off), high-pass (one cut-off, not ``pass_zero``) or
+    band-pass (two cut-offs), Hamming window or Kaiser (``kaiser_beta``), scaled to unit
+    gain at the centre of the first pass band. Written out here because importing
+    ``scipy.signal`` (and with it ``scipy.stats``) costs a sync job about 0.6 s.
+    """
+    edges = np.atleast_1d(np.asarray(cutoff_hz, dtype=float)) / (0.5 * rate_hz)
+    pass_nyquist = bool(edges.size & 1) ^ pass_zero
+    if pass_nyquist and numtaps % 2 == 0:
+        raise ValueError("a filter passing the Nyquist frequency needs odd numtaps")
+    bands = np.hstack(([0.0] * pass_zero, edges, [1.0] * pass_nyquist)).reshape(-1, 2)
+    m = np.arange(numtaps) - 0.5 * (numtaps - 1)
+    h = np.zeros(numtaps)
+    for left, right in bands:
+        h += right * np.sinc(right * m)
+        h -= left * np.sinc(left * m)
+    h *= np.hamming(numtaps) if kaiser_beta is None else np.kaiser(numtaps, kaiser_beta)
+    left, right = bands[0]
+    f_scale = 0.0 if left == 0 else (1.0 if right == 1 else 0.5 * (left + right))
+    return h / np.sum(h * np.cos(np.pi * m * f_scale))
+
+
+def _tukey(n: int, alpha: float) -> np.ndarray:
+    """Symmetric Tukey (tapered cosine) window of ``n`` points, as scipy's ``tukey``."""
+    if alpha <= 0:
+        return np.ones(n)
+    k = np.arange(n, dtype=float)
+    width = int(np.floor(alpha * (n - 1) / 2.0))
+    w = np.ones(n)
+    a = k[: width + 1]
+    w[: width + 1] = 0.5 * (1 + np.cos(np.pi * (-1 + 2.0 * a / alpha / (n - 1))))
+    b = k[n - width - 1 :]
+    w[n - width - 1 :] = 0.5 * (
+        1 + np.cos(np.pi * (-2.0 / alpha + 1 + 2.0 * b / alpha / (n - 1)))
+    )
+    return w
+
+
+@functools.lru_cache(maxsize=16)
+def _ols_plan(h_bytes: bytes, n_taps: int) -> tuple[int, np.ndarray]:
+    """FFT size and filter spectrum (complex64) for :func:`_conv_valid`."""
+    h = np.frombuffer(h_bytes, dtype=np.float32)
+    n = max(4096, 1 << (8 * n_taps - 1).bit_length())
+    return n, sfft.rfft(h, n).astype(np.complex64)
+
+
+def _conv_valid(u: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """``np.convolve(u, h, "valid")`` in float32 by overlap-save with batched FFTs.
+
+    ``out[v] = sum_k h[k] u[v + len(h) - 1 - k]``. All blocks of one call go through one
+    2-D ``rfft``/``irfft`` pair, about twice as fast here as ``scipy.signal.oaconvolve``
+    on the long streams of the envelope.
+    """
+    n_taps = h.shape[0]
+    n_out = u.shape[0] - n_taps + 1
+    if n_out <= 0:
+        return np.zeros(0, np.float32)
+    n, spec = _ols_plan(h.astype(np.float32).tobytes(), n_taps)
+    hop = n - n_taps + 1
+    n_blocks = -(-n_out // hop)
+    padded = np.zeros((n_blocks - 1) * hop + n, np.float32)
+    padded[: u.shape[0]] = u
+    frames = np.lib.stride_tricks.as_strided(
+        padded, shape=(n_blocks, n), strides=(hop * 4, 4), writeable=False
+    )
+    y = sfft.irfft(sfft.rfft(frames, axis=1) * spec, n, axis=1)
+    return np.ascontiguousarray(y[:, n_taps - 1 :]).ravel()[:n_out]
 
 
 class _StreamFIR:
@@ -364,7 +465,7 @@ class _StreamFIR:
         self.tail = u[u.shape[0] - (self.h.shape[0] - 1) :]
         if not flush:
             self.n_in += x.shape[0]
-        conv = signal.oaconvolve(u, self.h, mode="valid")  # conv[v] = (h*x)[pos + v]
+        conv = _conv_valid(u, self.h)  # conv[v] = (h*x)[pos + v]
         self.pos += x.shape[0]
         m_stop = -(-self.n_in // self.q)  # outputs m with m q < n_in
         # available: m q + c < pos
@@ -381,6 +482,21 @@ class _StreamFIR:
         return self.feed(np.zeros(self.c + self.q, np.float32), flush=True)
 
 
+def _mid_rate(rate_hz: int, params: SyncParams) -> int:
+    """Rate (Hz) at which the envelope's band-pass runs.
+
+    The smallest rate that divides ``rate_hz``, is a multiple of ``coarse_rate_hz`` and
+    puts the band's top edge below 0.4 of it (inside the decimator's flat pass band);
+    ``rate_hz`` itself when no rate does.
+    """
+    hi = min(params.band_hz[1], 0.45 * rate_hz)
+    rc = params.coarse_rate_hz
+    for r in range(rc, rate_hz, rc):
+        if rate_hz % r == 0 and hi <= 0.4 * r:
+            return r
+    return rate_hz
+
+
 class _Envelope:
     """Speech envelope for the coarse pass, computed block by block.
 
@@ -391,19 +507,30 @@ class _Envelope:
     The coarse pass correlates these rather than waveforms: an envelope does not care about
     the two microphones' colour or phase, and it stays coherent over a 20 s segment even
     when the lag drifts by milliseconds across it, where a waveform correlation would
-    cancel itself. All filters are linear-phase FIRs, centred (no delay).
+    cancel itself. All filters are linear-phase and centred (no delay).
+
+    Cost. Nothing above the band's top edge is needed, so the audio is first decimated
+    (soxr, streaming, linear phase) to the mid rate of :func:`_mid_rate` (12 kHz for
+    48 kHz audio and a 4 kHz band) and the FIRs run there: a 50-minute tape's envelope
+    takes about 1 s instead of 3 s at the full rate. Squaring at the mid rate aliases
+    only sum frequencies (up to twice the band's top edge), folded to at least
+    ``mid rate - 2 * top edge`` (4 kHz here), far from the 80 Hz the low-pass keeps.
     """
 
     def __init__(self, rate_hz: int, params: SyncParams) -> None:
         lo, hi = params.band_hz
-        taps = int(4 * rate_hz / lo) | 1
-        bp = signal.firwin(taps, [lo, min(hi, 0.45 * rate_hz)], pass_zero=False, fs=rate_hz)
-        q = rate_hz // params.coarse_rate_hz
-        lp = signal.firwin(
-            8 * q + 1, params.coarse_cutoff_hz, fs=rate_hz, window=("kaiser", 8.0)
+        rm = _mid_rate(rate_hz, params)
+        self.down = (
+            soxr.ResampleStream(rate_hz, rm, 1, dtype="float32", quality="HQ")
+            if rm != rate_hz
+            else None
         )
+        taps = int(4 * rm / lo) | 1
+        bp = _firwin(taps, [lo, min(hi, 0.45 * rm)], rm, pass_zero=False)
+        q = rm // params.coarse_rate_hz
+        lp = _firwin(8 * q + 1, params.coarse_cutoff_hz, rm, kaiser_beta=8.0)
         rc = params.coarse_rate_hz
-        hp = signal.firwin(int(2 * rc) | 1, 3.0, pass_zero=False, fs=rc)
+        hp = _firwin(int(2 * rc) | 1, 3.0, rc, pass_zero=False)
         self.band = _StreamFIR(bp)
         self.low = _StreamFIR(lp, q)
         self.high = _StreamFIR(hp)
@@ -415,11 +542,18 @@ class _Envelope:
         if last:
             self.out.append(self.high.finish())
 
+    def _mid(self, x: np.ndarray, *, last: bool = False) -> np.ndarray:
+        if self.down is None:
+            return x
+        return self.down.resample_chunk(np.ascontiguousarray(x, np.float32), last=last)
+
     def feed(self, x: np.ndarray) -> None:
-        y = self.band.feed(x)
+        y = self.band.feed(self._mid(x))
         self._stage2(self.low.feed(y * y))
 
     def finish(self) -> np.ndarray:
+        y = self.band.feed(self._mid(np.zeros(0, np.float32), last=True))
+        self._stage2(self.low.feed(y * y))
         y = self.band.finish()
         self._stage2(self.low.feed(y * y))
         self._stage2(self.low.finish(), last=True)
@@ -516,17 +650,48 @@ def _band_weight(n_fft: int, rate_hz: float, band_hz: tuple[float, float]) -> np
     w[ramp] = 0.5 - 0.5 * np.cos(np.pi * (f[ramp] - (lo - edge_lo)) / edge_lo)
     ramp = (f > hi) & (f < hi + edge_hi)
     w[ramp] = 0.5 + 0.5 * np.cos(np.pi * (f[ramp] - hi) / edge_hi)
+    w.setflags(write=False)
     return w
 
 
-def _gcc_phat(
-    ref_spec: np.ndarray, x: np.ndarray, n_fft: int, weight: np.ndarray, beta: float
+@functools.lru_cache(maxsize=16)
+def _band_bins(n_fft: int, rate_hz: float, band_hz: tuple[float, float]) -> slice:
+    """The ``rfft`` bins where :func:`_band_weight` is not zero, as one slice."""
+    nz = np.flatnonzero(_band_weight(n_fft, rate_hz, band_hz))
+    return slice(int(nz[0]), int(nz[-1]) + 1) if nz.size else slice(0, 0)
+
+
+def _gcc_phat_spec(
+    g: np.ndarray, n_fft: int, weight: np.ndarray, beta: float, band: slice | None = None
 ) -> np.ndarray:
-    """GCC-PHAT ``c[tau] = sum_n x[n] ref[n + tau]`` (circular, length ``n_fft``)."""
-    g = ref_spec * np.conj(sfft.rfft(x, n_fft))
+    """Inverse of the PHAT-weighted cross-spectrum ``g`` (``rfft`` bins; overwritten).
+
+    With ``band`` (the bins where ``weight`` is not zero) only those bins are weighted;
+    the others are zero either way.
+    """
+    if band is not None:
+        gb = g[band]
+        mag = np.abs(gb)
+        gb *= weight[band] / (mag**beta + np.float32(1e-12) * (mag.max() ** beta + 1e-30))
+        g[: band.start] = 0.0
+        g[band.stop :] = 0.0
+        return sfft.irfft(g, n_fft)
     mag = np.abs(g)
     g *= weight / (mag**beta + np.float32(1e-12) * (mag.max() ** beta + 1e-30))
     return sfft.irfft(g, n_fft)
+
+
+def _gcc_phat(
+    ref_spec: np.ndarray,
+    x: np.ndarray,
+    n_fft: int,
+    weight: np.ndarray,
+    beta: float,
+    band: slice | None = None,
+) -> np.ndarray:
+    """GCC-PHAT ``c[tau] = sum_n x[n] ref[n + tau]`` (circular, length ``n_fft``)."""
+    g = ref_spec * np.conj(sfft.rfft(x, n_fft))
+    return _gcc_phat_spec(g, n_fft, weight, beta, band)
 
 
 def _parabolic(c: np.ndarray, i: int) -> float:
@@ -574,7 +739,7 @@ def _measure_windows(
     (before the polarity of the two recorders is known).
     """
     n_win = round(params.window_s * rate_hz)
-    taper = signal.windows.tukey(n_win, 0.1)
+    taper = _tukey(n_win, 0.1)
     guard = 0.01
     ratio = 1.0 + model.drift
     excl = max(1, round(1e-3 * rate_hz))
@@ -595,12 +760,14 @@ def _measure_windows(
         seg = np.zeros(j1 - j0)
         seg[lo - j0 : hi - j0] = _mono(dat.read(lo, hi), params.dat_channel)
         if model.drift != 0.0:  # onto the video clock: seg_rs[n] = seg(n * ratio)
-            seg = soxr.resample(seg, rate_hz * ratio, rate_hz, quality="VHQ")
+            seg = soxr.resample(seg, rate_hz * ratio, rate_hz, quality=_RESAMPLE_QUALITY)
         tau_pred = (p0 - j0) / ratio
         # Circular correlation of the segment's length: lags 0 .. len - n_win do not wrap.
         n_fft = sfft.next_fast_len(seg.shape[0], real=True)
         weight = _band_weight(n_fft, rate_hz, params.band_hz)
-        c = _gcc_phat(sfft.rfft(seg, n_fft), v * taper, n_fft, weight, params.phat_beta)
+        band = _band_bins(n_fft, rate_hz, params.band_hz)
+        spec = sfft.rfft(seg, n_fft)
+        c = _gcc_phat(spec, v * taper, n_fft, weight, params.phat_beta, band)
         n_lag = seg.shape[0] - n_win + 1
         c = c[:n_lag]
         h_s = h * rate_hz / ratio
@@ -755,18 +922,59 @@ def _pick_windows(
     return sorted(loud[:n])
 
 
+@dataclass(frozen=True)
+class _SubWindows:
+    """The video side of :func:`_check_candidate`, shared by a segment's candidates."""
+
+    keys: tuple[int, ...]  # the windows checked
+    t_rel: np.ndarray  # video time of each sub-window's centre minus t_c (s)
+    h: int  # half-width of the lag search (samples)
+    n_fft: int
+    weight: np.ndarray  # band weight over the rfft bins
+    band: slice  # the bins where it is not zero
+    spectra: tuple[np.ndarray, ...]  # conj(rfft(sub-window)) per sub-window, in order
+
+
+def _sub_windows(
+    video: _Video, rate_hz: int, params: SyncParams, keys: Sequence[int], t_c: float
+) -> _SubWindows:
+    """Cut the windows ``keys`` into sub-windows and transform them once."""
+    n_win = round(params.window_s * rate_hz)
+    n_sub = n_win // _SUBWINDOWS
+    maxd = params.max_drift_ppm * 1e-6
+    t_subs = [
+        (k * video.hop + m * n_sub + n_sub / 2) / rate_hz
+        for k in keys
+        for m in range(_SUBWINDOWS)
+    ]
+    t_rel = np.array(t_subs) - t_c
+    span = float(np.max(np.abs(t_rel))) if t_rel.size else 0.0
+    h = round((0.05 + maxd * span) * rate_hz)
+    n_fft = sfft.next_fast_len(n_win + 2 * h + 3, real=True)
+    hann = np.hanning(n_sub)
+    spectra = []
+    for k in keys:
+        v = video.windows[k].astype(np.float64)
+        for m in range(_SUBWINDOWS):
+            sub = np.zeros(n_fft)
+            sub[m * n_sub : (m + 1) * n_sub] = v[m * n_sub : (m + 1) * n_sub] * hann
+            spectra.append(np.conj(sfft.rfft(sub, n_fft)))
+    weight = _band_weight(n_fft, rate_hz, params.band_hz)
+    band = _band_bins(n_fft, rate_hz, params.band_hz)
+    return _SubWindows(tuple(keys), t_rel, h, n_fft, weight, band, tuple(spectra))
+
+
 def _check_candidate(
     video: _Video,
     dat: AudioSource,
     rate_hz: int,
     params: SyncParams,
-    keys: Sequence[int],
-    t_c: float,
+    subs: _SubWindows,
     lag_s: float,
 ) -> _Check:
-    """Test a candidate lag ``lag_s`` (at video time ``t_c``) by waveform GCC-PHAT.
+    """Test a candidate lag ``lag_s`` (at the video time of ``subs``) by waveform GCC-PHAT.
 
-    Each window in ``keys`` is cut into ``_SUBWINDOWS`` sub-windows, each correlated
+    Each window of ``subs`` is cut into ``_SUBWINDOWS`` sub-windows, each correlated
     (GCC-PHAT) with the DAT around the candidate, +-(50 ms + the largest drift over the
     distance). For every drift hypothesis on a grid fine enough that no sub-window is more
     than 1.5 samples off, the sub-window correlations are shifted by the drift and summed:
@@ -776,20 +984,12 @@ def _check_candidate(
     over drift): about 1 for a wrong candidate, clearly more for the right one.
     """
     n_win = round(params.window_s * rate_hz)
-    n_sub = n_win // _SUBWINDOWS
     maxd = params.max_drift_ppm * 1e-6
-    t_subs = []
-    for k in keys:
-        for m in range(_SUBWINDOWS):
-            t_subs.append((k * video.hop + m * n_sub + n_sub / 2) / rate_hz)
-    t_rel = np.array(t_subs) - t_c
+    t_rel, h, n_fft = subs.t_rel, subs.h, subs.n_fft
     span = float(np.max(np.abs(t_rel))) if t_rel.size else 0.0
-    h = round((0.05 + maxd * span) * rate_hz)
-    weight_cache: dict[int, np.ndarray] = {}
     corr = np.zeros((t_rel.shape[0], 2 * h + 1))
     row = 0
-    for k in keys:
-        v = video.windows[k].astype(np.float64)
+    for k in subs.keys:
         v0 = k * video.hop
         j_nom = (v0 / rate_hz + lag_s) * rate_hz  # DAT sample of v0 at the candidate
         j0 = math.floor(j_nom) - h - 1
@@ -798,16 +998,11 @@ def _check_candidate(
         lo, hi = max(j0, 0), min(j1, dat.n_frames)
         if hi > lo:
             seg[lo - j0 : hi - j0] = _mono(dat.read(lo, hi), params.dat_channel)
-        n_fft = sfft.next_fast_len(seg.shape[0], real=True)
-        if n_fft not in weight_cache:
-            weight_cache[n_fft] = _band_weight(n_fft, rate_hz, params.band_hz)
         spec = sfft.rfft(seg, n_fft)
         base = round(j_nom) - j0  # lag index of "exactly the candidate" for sample 0
-        for m in range(_SUBWINDOWS):
-            sub = np.zeros(n_fft)
-            sub[m * n_sub : (m + 1) * n_sub] = v[m * n_sub : (m + 1) * n_sub]
-            sub[m * n_sub : (m + 1) * n_sub] *= np.hanning(n_sub)
-            c = _gcc_phat(spec, sub, n_fft, weight_cache[n_fft], params.phat_beta)
+        for _ in range(_SUBWINDOWS):
+            g = spec * subs.spectra[row]
+            c = _gcc_phat_spec(g, n_fft, subs.weight, params.phat_beta, subs.band)
             corr[row] = c[base - h : base + h + 1]
             row += 1
     step = 3.0 / (rate_hz * max(span, 1e-3))  # 1.5 samples at the farthest sub-window
@@ -852,7 +1047,8 @@ def _coarse(
         t_c = (s0 + ls / 2) / rc
         span = (s0 / rc, (s0 + ls) / rc)
         keys = _pick_windows(video, rate_hz, span, params.verify_windows, n_win)
-        found = [_check_candidate(video, dat, rate_hz, params, keys, t_c, g) for g in lags]
+        subs = _sub_windows(video, rate_hz, params, keys, t_c) if lags else None
+        found = [_check_candidate(video, dat, rate_hz, params, subs, g) for g in lags]
         if not found:
             continue
         order = sorted(range(len(found)), key=lambda i: -found[i].psr)
@@ -922,7 +1118,20 @@ def _small_sample_factor(dof: int) -> float:
     22 and tends to 1.
     """
     q = 0.99865
-    return float(stats.t.ppf(q, max(dof, 1)) / stats.norm.ppf(q))
+    return float(special.stdtrit(max(dof, 1), q) / special.ndtri(q))
+
+
+def _theil_sen(y: np.ndarray, x: np.ndarray) -> tuple[float, float]:
+    """Theil-Sen line ``(slope, intercept)``, as ``scipy.stats.theilslopes`` gives it.
+
+    Slope: the median of the pairwise slopes (pairs with distinct ``x``); intercept:
+    ``median(y) - slope * median(x)``.
+    """
+    dx = x[:, None] - x
+    dy = y[:, None] - y
+    pos = dx > 0
+    slope = float(np.median(dy[pos] / dx[pos]))
+    return slope, float(np.median(y) - slope * np.median(x))
 
 
 def _robust_fit(
@@ -942,7 +1151,7 @@ def _robust_fit(
         return None
     tc, yc = t[conf], y[conf]
     if n_conf >= 3:
-        slope, icpt, _, _ = stats.theilslopes(yc, tc)
+        slope, icpt = _theil_sen(yc, tc)
     elif start is not None:
         slope, icpt = start.drift, start.offset
     else:
@@ -1091,10 +1300,39 @@ def estimate_sync(
         min(0.25, 2 * _COARSE_TOL_S + coarse.drift_uncertainty * abs(t - t_ref))
         for t in t_centres
     ]
-    wl = _measure_windows(video, source, rate_hz, start, keys, h1, params, 0)
-    fit = _check_fit(
-        _robust_fit(wl, params, start, overlap), len(wl), params, take, dat_name
-    )
+    # The wide pass only has to bring the line within a millisecond or so of the truth:
+    # on a long take, every s-th window (about _PASS1_WINDOWS, spread over the whole
+    # take) does that as well as all of them, at a fraction of the cost. Should that
+    # subset not support a fit, all windows are measured, as for a short take.
+    s = max(1, -(-len(keys) // _PASS1_WINDOWS))
+    fit = None
+    if s > 1:
+        sub = list(range(0, len(keys), s))
+        wl = _measure_windows(
+            video,
+            source,
+            rate_hz,
+            start,
+            [keys[i] for i in sub],
+            [h1[i] for i in sub],
+            params,
+            0,
+        )
+        try:
+            fit = _check_fit(
+                _robust_fit(wl, params, start, overlap / s),
+                len(wl),
+                params,
+                take,
+                dat_name,
+            )
+        except SyncRefusedError:
+            fit = None
+    if fit is None:
+        wl = _measure_windows(video, source, rate_hz, start, keys, h1, params, 0)
+        fit = _check_fit(
+            _robust_fit(wl, params, start, overlap), len(wl), params, take, dat_name
+        )
     polarity = 1 if sum(w.sign for w, u in zip(wl, fit.used, strict=True) if u) >= 0 else -1
 
     # Pass 2: narrow search around the fitted line, DAT resampled at the fitted drift.

@@ -7,7 +7,9 @@ so :func:`cut_dv` copies bytes and never re-encodes or remuxes (a remux with ffm
 every frame's timecode and the recording date, see DESIGN.md).
 
 Timecode is read from every frame's subcode pack (0x13) by :mod:`corpus_tools.io.dv_dif`,
-never from ffmpeg, which only reports the first frame's.
+never from ffmpeg, which only reports the first frame's. Audio is unshuffled from the DIF
+audio blocks by :func:`corpus_tools.io.dv_dif.decode_audio` too (the same samples as
+ffmpeg's DV demuxer, about 5x cheaper: a sync job decodes a whole take's track).
 
 Audio clock. NTSC DV audio at 48 kHz is locked to the picture: frames carry 1600, 1602,
 1602, 1602, 1602 samples (8008 per 5 frames, 1601.6 per frame on average). ffmpeg's DV
@@ -25,6 +27,8 @@ of ``audio_samples_for_frames(n_frames)``).
 from __future__ import annotations
 
 import functools
+import itertools
+import mmap
 import os
 import subprocess
 import tempfile
@@ -230,6 +234,20 @@ def _sample_starts_cached(path: str, _identity: tuple[int, ...]) -> np.ndarray:
             path=dif.path,
         )
     counts = dv_dif.audio_samples_per_frame(packs, found, path=dif.path)
+    other = np.flatnonzero((packs[:, 4] & 0x3F) != (packs[0, 4] & 0x3F))
+    if other.size:
+        raise CorpusError(
+            f"frame {int(other[0])} changes the audio format (AAUX source pack); "
+            "expected 48000 Hz stereo 16-bit throughout",
+            path=dif.path,
+        )
+    big = np.flatnonzero(counts > dv_dif.AUDIO_VALUES_PER_FRAME // AUDIO_CHANNELS)
+    if big.size:
+        raise CorpusError(
+            f"frame {int(big[0])} announces {int(counts[big[0]])} audio samples, more "
+            "than a frame holds",
+            path=dif.path,
+        )
     starts = np.concatenate([[0], np.cumsum(counts)])
     starts.setflags(write=False)
     return starts
@@ -240,7 +258,7 @@ def _sample_starts(path: str) -> np.ndarray:
 
     From each frame's AAUX count (one page per frame), cached per file identity (inode,
     size, mtime) so that many clips of one long take read the counts once. Refuses audio
-    other than 48 kHz stereo 16-bit.
+    other than 48 kHz stereo 16-bit (in any frame).
     """
     st = os.stat(path)
     return _sample_starts_cached(
@@ -249,6 +267,7 @@ def _sample_starts(path: str) -> np.ndarray:
 
 
 def _decode_cmd(path: str, byte_start: int, byte_end: int) -> list[str]:
+    """ffmpeg decoding the audio of a byte range (the reference the tests compare to)."""
     src = f"subfile,,start,{byte_start},end,{byte_end},,:file:{os.path.abspath(path)}"
     return [
         _ffmpeg(),
@@ -270,21 +289,49 @@ def _decode_cmd(path: str, byte_start: int, byte_end: int) -> list[str]:
     ]
 
 
-def _decode_range(dif: dv_dif.DifFile, first: int, stop: int) -> np.ndarray:
+_DECODE_CHUNK_FRAMES = 64
+"""Frames mapped and decoded at once (7.7 MB): bounded memory, few numpy calls."""
+
+
+def _iter_decoded(path: str, first: int, stop: int) -> Iterator[np.ndarray]:
+    """Decoded int16 (m, 2) audio of frames ``[first, stop)``, chunk by chunk.
+
+    Each chunk of whole frames is memory-mapped, unshuffled and unmapped again: the
+    audio is 3 % of a frame's bytes, and mapping avoids copying the other 97 % (0.3 s
+    for an 8.5-minute take from the page cache, against 0.1 s mapped); only one chunk
+    is mapped at a time, so the mapped page cache adds at most 7.7 MB to the RSS.
+    """
+    counts = np.diff(_sample_starts(path))
+    gran = mmap.ALLOCATIONGRANULARITY
+    with open(path, "rb") as fh:
+        for a in range(first, stop, _DECODE_CHUNK_FRAMES):
+            b = min(a + _DECODE_CHUNK_FRAMES, stop)
+            byte0 = a * DV_FRAME_BYTES
+            skip = byte0 % gran
+            length = skip + (b - a) * DV_FRAME_BYTES
+            try:
+                mm = mmap.mmap(
+                    fh.fileno(), length, access=mmap.ACCESS_READ, offset=byte0 - skip
+                )
+            except (OSError, ValueError) as exc:
+                raise CorpusError(
+                    f"cannot read DV frames {a}-{b - 1}: {exc}", path=path
+                ) from None
+            try:
+                frames = np.frombuffer(mm, np.uint8, (b - a) * DV_FRAME_BYTES, skip)
+                pcm = dv_dif.decode_audio(
+                    frames.reshape(b - a, DV_FRAME_BYTES), counts[a:b]
+                )
+                del frames
+            finally:
+                mm.close()
+            yield pcm
+
+
+def _decode_range(path: str, first: int, stop: int) -> np.ndarray:
     """Decoded int16 (m, 2) audio of frames ``[first, stop)``, m = their AAUX counts."""
-    proc = subprocess.run(
-        _decode_cmd(dif.path, first * DV_FRAME_BYTES, stop * DV_FRAME_BYTES),
-        capture_output=True,
-        env=_ffmpeg_env(),
-        check=False,
-    )
-    if proc.returncode != 0:
-        raise CorpusError(
-            "ffmpeg could not decode the DV audio: "
-            + proc.stderr.decode(errors="replace").strip()[-500:],
-            path=dif.path,
-        )
-    return np.frombuffer(proc.stdout, dtype="<i2").reshape(-1, AUDIO_CHANNELS)
+    parts = list(_iter_decoded(path, first, stop))
+    return np.concatenate(parts) if parts else np.zeros((0, AUDIO_CHANNELS), np.int16)
 
 
 def read_dv_audio(
@@ -295,10 +342,10 @@ def read_dv_audio(
     Sample 0 is the start of ``start_frame``, i.e. sample
     ``audio_samples_for_frames(start_frame)`` of the whole file's decoded audio, and
     ``n = audio_samples_for_frames(n_frames)`` (the project's rule). Only the frames
-    needed (plus one on each side) are decoded: the byte range is handed to ffmpeg
-    through its ``subfile`` protocol, so the cost does not grow with the take. Where the
-    span runs past the decoded audio (at most 2 samples at the end of the file, since
-    ffmpeg-written frame 0 carries 1600 samples, not 1601.6) it is padded with zeros.
+    needed (plus one on each side) are decoded, so the cost does not grow with the
+    take. Where the span runs past the decoded audio (at most 2 samples at the end of
+    the file, since ffmpeg-written frame 0 carries 1600 samples, not 1601.6) it is
+    padded with zeros.
 
     Raises
     ------
@@ -319,14 +366,7 @@ def read_dv_audio(
     # by at most 2 samples, so one extra frame on each side always suffices.
     first = max(int(np.searchsorted(starts, want0, side="right")) - 1, 0)
     stop = min(int(np.searchsorted(starts, want1, side="left")) + 1, total)
-    audio = _decode_range(dif, first, stop)
-    expected = int(starts[stop] - starts[first])
-    if audio.shape[0] != expected:
-        raise CorpusError(
-            f"ffmpeg decoded {audio.shape[0]} audio samples for frames [{first}, {stop}), "
-            f"the AAUX packs announce {expected}",
-            path=dif.path,
-        )
+    audio = _decode_range(dif.path, first, stop)
     lo = want0 - int(starts[first])
     out = audio[lo : lo + want_n]
     if out.shape[0] < want_n:
@@ -339,60 +379,36 @@ def read_dv_audio(
 def iter_dv_audio(path: str | os.PathLike[str], block_samples: int) -> Iterator[np.ndarray]:
     """Stream the whole file's audio as int16 (k, 2) blocks of ``block_samples`` samples.
 
-    Memory stays bounded by one block and ffmpeg's pipe buffer, for any take length. The
-    blocks concatenate to ``read_dv_audio(path)``: ``audio_samples_for_frames(n_frames)``
-    samples in all (the decoded audio, zero-padded by at most 2 samples at the end); the
-    last block may be shorter.
+    Memory stays bounded by one block and one decoded chunk of frames, for any take
+    length. The blocks concatenate to ``read_dv_audio(path)``:
+    ``audio_samples_for_frames(n_frames)`` samples in all (the decoded audio,
+    zero-padded by at most 2 samples at the end); the last block may be shorter.
     """
     if block_samples <= 0:
         raise ValueError(f"block_samples must be positive, got {block_samples}")
     dif = open_dif(path)
-    decoded = int(_sample_starts(dif.path)[-1])
     wanted = audio_samples_for_frames(dif.n_frames)
-    cmd = _decode_cmd(dif.path, 0, dif.n_frames * DV_FRAME_BYTES)
-    block_bytes = block_samples * _BYTES_PER_SAMPLE
-    with tempfile.TemporaryFile() as err:
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=err, env=_ffmpeg_env())
-        assert proc.stdout is not None
-        sent = 0  # samples yielded
-        buf = bytearray()
-        try:
-            while chunk := proc.stdout.read(block_bytes):
-                if sent >= wanted:
-                    continue  # keep draining so that ffmpeg can exit
-                buf += chunk
-                while len(buf) >= block_bytes and sent < wanted:
-                    block = np.frombuffer(bytes(buf[:block_bytes]), "<i2")
-                    block = block.reshape(-1, AUDIO_CHANNELS)[: wanted - sent]
-                    del buf[:block_bytes]
-                    sent += block.shape[0]
-                    yield block
-            if proc.wait() != 0:
-                err.seek(0)
-                raise CorpusError(
-                    "ffmpeg could not decode the DV audio: "
-                    + err.read().decode(errors="replace").strip()[-500:],
-                    path=dif.path,
-                )
-            whole = len(buf) - len(buf) % _BYTES_PER_SAMPLE
-            tail = np.frombuffer(bytes(buf[:whole]), "<i2").reshape(-1, AUDIO_CHANNELS)
-            tail = tail[: max(wanted - sent, 0)]
-            got = sent + tail.shape[0]
-            if got < min(decoded, wanted):
-                raise CorpusError(
-                    f"ffmpeg decoded {got} audio samples, the AAUX packs announce "
-                    f"{decoded}",
-                    path=dif.path,
-                )
-            pad = np.zeros((wanted - got, AUDIO_CHANNELS), np.int16)
-            rest = np.concatenate([tail, pad])
-            for i in range(0, rest.shape[0], block_samples):
-                yield rest[i : i + block_samples]
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-            proc.stdout.close()
+    short = max(0, wanted - int(_sample_starts(dif.path)[-1]))
+    tail = np.zeros((short, AUDIO_CHANNELS), np.int16)  # the padding, if any
+    parts: list[np.ndarray] = []
+    held = 0  # samples in parts
+    sent = 0  # samples yielded
+    chunks = _iter_decoded(dif.path, 0, dif.n_frames)
+    for pcm in itertools.chain(chunks, [tail] if tail.shape[0] else []):
+        pcm = pcm[: wanted - sent - held]
+        parts.append(pcm)
+        held += pcm.shape[0]
+        if held < block_samples:
+            continue
+        buf = np.concatenate(parts)
+        n_out = buf.shape[0] - buf.shape[0] % block_samples
+        for i in range(0, n_out, block_samples):
+            yield buf[i : i + block_samples]
+        parts = [buf[n_out:]]
+        held = buf.shape[0] - n_out
+        sent += n_out
+    if held:
+        yield np.concatenate(parts)
 
 
 # --------------------------------------------------------------------------- cutting
