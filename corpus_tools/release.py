@@ -408,8 +408,8 @@ def _check_payload_complete(table: Any, staging: Path) -> None:
             rel = f"{row['speaker']}/{row['pattern']}/{sub}/{row['item_id']}.{ext}"
             raise CorpusError(
                 f"{row['utterance_id']} has no {sub} .{ext} file in staging (deleted after "
-                f"its take {row['take']} was built?); rebuild that take (e.g. delete its "
-                "records and run the workflow again)",
+                f"its take {row['take']} was built?); rebuild that take (in the "
+                "workflow: ask for the missing file as a target, with `all`)",
                 path=staging / rel,
             )
 

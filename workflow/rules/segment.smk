@@ -55,9 +55,11 @@ for _sid, _pat, _take in TAKES:
             c3d=raw_file(_sid, _pat, _take, "c3d"),
             dat=raw_file(_sid, _pat, _take, "dat"),
         output:
+            # mocap first: Snakemake finds the producer of each of normalize's inputs by
+            # scanning this list in order, so the clips it asks for are found soonest
+            mocap=item_files(_sid, _pat, _take, "mocap", "c3d"),
             video=item_files(_sid, _pat, _take, "video", "dv"),
             audio=item_files(_sid, _pat, _take, "audio", "wav"),
-            mocap=item_files(_sid, _pat, _take, "mocap", "c3d"),
             records=f"results/{_sid}/{_pat}/records/{_take}.segment.json",
         log:
             f"logs/{_sid}/{_pat}/segment/{_take}.log",
