@@ -25,15 +25,15 @@ margins); the DV is copied by byte ranges and its per-frame timecodes are read t
 memory map; the C3D is read per clip as a window of mocap frames
 (:func:`corpus_tools.io.c3d.read_c3d` with ``frames=``, memory-mapped for Intel float
 files such as Vicon's; other C3D flavours go through ezc3d, which loads the whole trial,
-about 15 times the file size, once per clip).
+about 15 times the file size, once per clip) and written in this process by the numpy
+C3D writer (:mod:`corpus_tools.io.c3d_write`: the bytes ezc3d 1.7.2 writes, without its
+~3 MB leak per write, so no writer process is needed).
 """
 
 from __future__ import annotations
 
-import multiprocessing
 import os
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -106,32 +106,13 @@ def _check_dv_timecodes(tc: np.ndarray, item: Mapping[str, Any], dv_path: Path) 
         )
 
 
-CLIPS_PER_WRITER = 50
-"""C3D clips one writer process writes before it is replaced (see :func:`_mocap_writer`)."""
-
-
 def _write_mocap_clip(
     c3d_path: Path, out_path: Path, first: int, n_mocap: int, tc_in_frame: int
 ) -> None:
-    """Read the clip's window of the trial and write it as a C3D (in a writer process)."""
+    """Read the clip's window of the trial and write it as a C3D clip."""
     window = read_c3d(c3d_path, frames=(first, first + n_mocap))
     # the window's own timecode must put its frame 0 at tc_in (write_segment checks)
     write_segment(window, out_path, 0, n_mocap, start_tc_frame=tc_in_frame)
-
-
-def _mocap_writer() -> ProcessPoolExecutor:
-    """One worker process for the C3D writes, replaced every :data:`CLIPS_PER_WRITER`.
-
-    ezc3d 1.7.2 leaks about 3 MB per ``write()`` (fixed upstream after 1.7.2, not yet on
-    PyPI): in the job's own process memory grew with the take (436 MB for an 8.5-minute
-    take, past 1.5 GB near 30 minutes). A short-lived writer keeps it bounded; the bytes
-    written are the same.
-    """
-    return ProcessPoolExecutor(
-        max_workers=1,
-        max_tasks_per_child=CLIPS_PER_WRITER,
-        mp_context=multiprocessing.get_context("spawn"),
-    )
 
 
 def _write_item(
@@ -140,7 +121,6 @@ def _write_item(
     c3d_path: Path,
     dat_path: Path,
     out_dir: Any,
-    mocap_writer: ProcessPoolExecutor,
 ) -> None:
     """Write an item's three clips: staged under hidden names, renamed when all are done.
 
@@ -159,14 +139,13 @@ def _write_item(
         )
         write_clip_wav(staged["audio"], audio)
         del audio
-        mocap_writer.submit(
-            _write_mocap_clip,
+        _write_mocap_clip(
             c3d_path,
             staged["mocap"],
             item["mocap_first_index"],
             item["n_mocap_frames"],
             item["tc_in_frame"],
-        ).result()
+        )
         for kind in ("video", "audio", "mocap"):
             os.replace(staged[kind], final[kind])
     except BaseException:
@@ -213,10 +192,9 @@ def segment_take(
     for item in items:
         _check_dv_timecodes(tc, item, dv_path)
     records = []
-    with _mocap_writer() as mocap_writer:
-        for item in items:
-            _write_item(item, dv_path, c3d_path, dat_path, out_dir, mocap_writer)
-            records.append(_record(plan, item))
+    for item in items:
+        _write_item(item, dv_path, c3d_path, dat_path, out_dir)
+        records.append(_record(plan, item))
     return records
 
 

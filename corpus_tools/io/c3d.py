@@ -55,8 +55,11 @@ any subset that still places the trial (``TIMECODES`` is the one it cannot do wi
 
 from __future__ import annotations
 
+import functools
 import os
 import re
+import tempfile
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -68,6 +71,7 @@ import numpy as np
 from corpus_tools.atomic import atomic_path
 from corpus_tools.errors import CorpusError
 from corpus_tools.io.c3d_raw import float_layout, read_float_points, read_raw_header
+from corpus_tools.io.c3d_write import C3DTemplate, parse_template, write_frames
 from corpus_tools.timecode import FRAME_RATE, format_timecode, parse_timecode
 
 __all__ = [
@@ -654,6 +658,145 @@ def _save(c3d: ezc3d.c3d, path: str | os.PathLike[str]) -> None:
             tmp_c3d.unlink(missing_ok=True)
 
 
+_TEMPLATES_CACHED = 16  # label sets x rates x subjects kept (a few KB each)
+_TEMPLATE_CHECK_TC = "23:59:59;29"  # the check file's fields differ from the template's
+
+
+def _ezc3d_bytes(
+    directory: Path,
+    labels: Sequence[str],
+    points: np.ndarray,
+    residuals_q: np.ndarray,
+    **kwargs: Any,
+) -> bytes:
+    path = directory / "ezc3d.c3d"
+    _build_c3d(labels, points, residuals_q, **kwargs).write(str(path))
+    return path.read_bytes()
+
+
+@functools.lru_cache(maxsize=_TEMPLATES_CACHED)
+def _template(
+    labels: tuple[str, ...], rate_hz: float, subject_prefix: str | None, timecode: bool
+) -> C3DTemplate | None:
+    """The numpy writer's template for files of these labels, rate, subject, TIMECODE.
+
+    ezc3d writes a 1-frame file, :func:`corpus_tools.io.c3d_write.parse_template` finds
+    the per-file fields in it; then ezc3d writes a check file of 32 frames (the frames end
+    on a block boundary) with a gap, the extreme residuals and other values in every
+    per-file field (first frame 40000, subframe 3 of 5, timecode 23:59:59;29), and the
+    template is used only if the numpy writer gives the same bytes. None (write through
+    ezc3d, with a warning) if not: a different ezc3d, or a parameter layout not foreseen.
+    Two ezc3d writes per template, cached, so the ezc3d leak stays a few MB per job.
+    """
+    n = len(labels)
+    common = {"rate_hz": rate_hz, "subject_prefix": subject_prefix}
+    with tempfile.TemporaryDirectory(prefix="c3d-template-") as tmp:
+        tmp_dir = Path(tmp)
+        one = _ezc3d_bytes(
+            tmp_dir,
+            labels,
+            np.ones((1, n, 3)),
+            np.full((1, n), 0.5 * RESIDUAL_STEP_MM),
+            start_tc_frame=0 if timecode else None,
+            start_subframe=0,
+            subframes_per_frame=4,
+            first_frame=0,
+            **common,
+        )
+        template = parse_template(one)
+        if template is None:
+            warnings.warn(
+                "ezc3d's C3D layout is not the one the numpy writer knows; "
+                "writing through ezc3d (slow)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return None
+        rng = np.random.default_rng(0)
+        points = rng.uniform(-2000.0, 2000.0, size=(32, n, 3))
+        points[0, 0] = 0.0  # a valid point at the origin
+        points[1, 0] = np.nan  # a gap
+        given = rng.uniform(0.0, 2.55, size=(32, n))
+        given[2] = 0.0
+        given[3] = 2.55
+        residuals_q = _quantized_residuals(points, given, "template check")
+        tc = parse_timecode(_TEMPLATE_CHECK_TC) if timecode else None
+        fields = {"start_subframe": 3, "subframes_per_frame": 5, "first_frame": 40000}
+        want = _ezc3d_bytes(
+            tmp_dir, labels, points, residuals_q, start_tc_frame=tc, **fields, **common
+        )
+        mine = tmp_dir / "numpy.c3d"
+        write_frames(
+            mine,
+            template,
+            points,
+            residuals_q,
+            first_frame=40000,
+            timecode=_TEMPLATE_CHECK_TC if timecode else None,
+            subframes_per_frame=5,
+            start_subframe=3,
+        )
+        if mine.read_bytes() != want:
+            warnings.warn(
+                "the numpy C3D writer does not reproduce ezc3d's bytes for "
+                f"{n} labels; writing through ezc3d (slow)",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+            return None
+    return template
+
+
+def _write(
+    path: str | os.PathLike[str],
+    labels: Sequence[str],
+    points: np.ndarray,
+    residuals_q: np.ndarray,
+    *,
+    rate_hz: float,
+    start_tc_frame: int | None,
+    start_subframe: int,
+    subframes_per_frame: int,
+    subject_prefix: str | None,
+    first_frame: int,
+    engine: str = "auto",
+) -> None:
+    """Write checked arrays atomically: numpy writer (``"auto"``) or ``"ezc3d"``.
+
+    Both write the same bytes (tested, and checked per template at run time); ``"auto"``
+    falls back to ezc3d when no template passes its check.
+    """
+    kwargs: dict[str, Any] = {
+        "rate_hz": float(rate_hz),
+        "start_tc_frame": start_tc_frame,
+        "start_subframe": int(start_subframe),
+        "subframes_per_frame": int(subframes_per_frame),
+        "subject_prefix": subject_prefix,
+        "first_frame": int(first_frame),
+    }
+    template = None
+    if engine == "auto":
+        template = _template(
+            tuple(labels), float(rate_hz), subject_prefix, start_tc_frame is not None
+        )
+    elif engine != "ezc3d":
+        raise ValueError(f"engine {engine!r}: expected 'auto' or 'ezc3d'")
+    if template is None:
+        _save(_build_c3d(labels, points, residuals_q, **kwargs), path)
+        return
+    with atomic_path(path) as tmp:
+        write_frames(
+            tmp,
+            template,
+            points,
+            residuals_q,
+            first_frame=int(first_frame),
+            timecode=None if start_tc_frame is None else format_timecode(start_tc_frame),
+            subframes_per_frame=int(subframes_per_frame),
+            start_subframe=int(start_subframe),
+        )
+
+
 def write_c3d(
     path: str | os.PathLike[str],
     labels: Sequence[str],
@@ -739,7 +882,8 @@ def write_c3d(
     if start_timecode is not None:
         tc_frame = parse_timecode(start_timecode, where=f"{where}: start_timecode")
     res_q = _quantized_residuals(pts, residuals, where)
-    c3d = _build_c3d(
+    _write(
+        path,
         labels,
         pts,
         res_q,
@@ -750,7 +894,6 @@ def write_c3d(
         subject_prefix=subject_prefix,
         first_frame=int(first_frame),
     )
-    _save(c3d, path)
 
 
 def write_segment(
@@ -802,7 +945,8 @@ def write_segment(
     window = slice(first_index, last)
     points = np.asarray(trial.points[window])
     stored = np.asarray(trial.residuals[window], dtype=np.float64)
-    c3d = _build_c3d(
+    _write(
+        path,
         trial.labels,
         points,
         _quantized_residuals(points, stored, trial.path),
@@ -813,7 +957,6 @@ def write_segment(
         subject_prefix=None,
         first_frame=0,
     )
-    _save(c3d, path)
 
 
 # --------------------------------------------------------------------------------------
