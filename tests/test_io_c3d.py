@@ -592,3 +592,248 @@ def test_segment_from_window_equals_segment_from_full_trial(tmp_path: Path) -> N
     clip = read_c3d(src, tc_range=(tc_in, tc_out))
     write_segment(clip, b, 0, clip.n_frames, start_tc_frame=tc_in)
     assert _sha(a) == _sha(b)
+
+
+# ------------------------------------------------- numpy writer: ezc3d's bytes, exactly
+#
+# Ground truth is ezc3d 1.7.2 writing the same arrays (``engine="ezc3d"``, the path every
+# released clip went through); the bound is zero bytes of difference.
+
+
+def _write_both(
+    tmp_path: Path, name: str, labels: list[str], pts: np.ndarray, res: Any, **kwargs: Any
+) -> tuple[bytes, bytes]:
+    """Bytes of the numpy writer and of ezc3d for the same arrays and fields."""
+    res_q = c3d_module._quantized_residuals(pts, res, name)
+    out = []
+    for engine in ("auto", "ezc3d"):
+        path = tmp_path / f"{name}.{engine}.c3d"
+        c3d_module._write(path, labels, pts, res_q, engine=engine, **kwargs)
+        out.append(path.read_bytes())
+    return out[0], out[1]
+
+
+def _random_case(rng: np.random.Generator, label_sets: list[list[str]]) -> dict[str, Any]:
+    labels = label_sets[int(rng.integers(len(label_sets)))]
+    m = len(labels)
+    # lengths: 1 frame, block-aligned data (16 * n * m % 512 == 0), and anything else
+    kind = int(rng.integers(3))
+    if kind == 0:
+        n = 1
+    elif kind == 1:
+        n = 32 // np.gcd(32, m) * int(rng.integers(1, 8))
+    else:
+        n = int(rng.integers(2, 700))
+    pts = rng.normal(0.0, 150.0, size=(n, m, 3)) + np.array([0.0, 0.0, 1500.0])
+    gap = rng.random((n, m)) < rng.choice([0.0, 0.05, 0.5])
+    pts[gap] = np.nan
+    res = rng.uniform(-0.2, 3.0, size=(n, m)) if rng.random() < 0.7 else None
+    spf = int(rng.integers(1, 9))
+    return {
+        "labels": labels,
+        "pts": pts,
+        "res": res,
+        "rate_hz": float(rng.choice([120.0, 100.0, 59.94, 1000.0])),
+        "start_tc_frame": None if rng.random() < 0.25 else int(rng.integers(0, 2589408)),
+        "start_subframe": int(rng.integers(spf)),
+        "subframes_per_frame": spf,
+        "subject_prefix": None if rng.random() < 0.5 else "F01",
+        "first_frame": int(rng.integers(0, MAX_FRAMES - n + 1)),
+    }
+
+
+def test_numpy_writer_equals_ezc3d_on_random_clips(tmp_path: Path) -> None:
+    rng = np.random.default_rng(2024)
+    label_sets = [
+        LABELS,
+        ["A"],
+        [f"M{i:03d}" for i in range(137)],
+        [f"marker_{'x' * int(k % 23)}{k}" for k in range(31)],  # labels of many lengths
+        [f"P{i}" for i in range(300)],  # more than 255: ezc3d adds POINT:LABELS2
+    ]
+    n_cases = 60
+    for i in range(n_cases):
+        case = _random_case(rng, label_sets)
+        labels, pts, res = case.pop("labels"), case.pop("pts"), case.pop("res")
+        mine, ezc = _write_both(tmp_path, f"c{i}", labels, pts, res, **case)
+        assert mine == ezc, (i, len(labels), pts.shape[0], case)
+        # read back (numpy reader and ezc3d): the values written, within float32
+        ok = np.isfinite(pts).all(axis=2)
+        if res is not None:
+            ok &= res >= 0
+        path = tmp_path / f"c{i}.auto.c3d"
+        trial = read_c3d(path)
+        np.testing.assert_array_equal(np.isnan(trial.points).all(axis=2), ~ok)
+        err = np.abs(trial.points[ok] - pts[ok])
+        assert np.all(err <= np.abs(pts[ok]) * FLOAT32_REL)
+        given = np.full(ok.shape, 1.0) if res is None else res
+        want = np.clip(np.rint(given / RESIDUAL_STEP_MM), 0, 255) * RESIDUAL_STEP_MM
+        assert np.abs(trial.residuals[ok] - want[ok]).max(initial=0.0) <= 1e-6
+        raw = ezc3d.c3d(str(path))
+        xyz = raw["data"]["points"][:3].transpose(2, 1, 0)
+        np.testing.assert_array_equal(xyz[ok], trial.points[ok])
+        assert raw["header"]["points"]["first_frame"] == case["first_frame"]
+        # (the reader takes TIMECODE:FIELD_NUMBERS as signed 16 bits: first frames past
+        # 32766 misplace the timecode on reading, a reader issue; the bytes are ezc3d's)
+        if case["start_tc_frame"] is not None and case["first_frame"] < 32766:
+            assert (trial.start_tc_frame, trial.start_subframe) == (
+                case["start_tc_frame"],
+                case["start_subframe"],
+            )
+            assert trial.subframes_per_frame == case["subframes_per_frame"]
+    print(f"\n{n_cases} random clips: numpy writer bytes == ezc3d bytes")
+
+
+@pytest.mark.parametrize(
+    ("n_frames", "first_frame", "n_markers"),
+    [
+        (32767, 0, 1),  # POINT:FRAMES at the int16 limit
+        (32768, 0, 1),  # ... past it (stored 0x8000); the data ends on a block boundary
+        (40000, 25535, 1),  # the last frame is 65535
+        (1, 65534, 2),  # first frame 65535 on disk
+        (MAX_FRAMES, 0, 1),  # the most a file holds
+    ],
+)
+def test_numpy_writer_equals_ezc3d_near_16_bit_limits(
+    tmp_path: Path, n_frames: int, first_frame: int, n_markers: int
+) -> None:
+    rng = np.random.default_rng(n_frames)
+    labels = [f"M{i}" for i in range(n_markers)]
+    pts = rng.normal(0.0, 100.0, size=(n_frames, n_markers, 3))
+    pts[rng.random((n_frames, n_markers)) < 0.1] = np.nan
+    kwargs = {
+        "rate_hz": 120.0,
+        "start_tc_frame": parse_timecode("09:59:59;29"),
+        "start_subframe": 0,
+        "subframes_per_frame": 4,
+        "subject_prefix": None,
+        "first_frame": first_frame,
+    }
+    mine, ezc = _write_both(tmp_path, "limit", labels, pts, None, **kwargs)
+    assert len(mine) == len(ezc) and mine == ezc
+    trial = read_c3d(tmp_path / "limit.auto.c3d")
+    assert trial.n_frames == n_frames
+    np.testing.assert_array_equal(np.isnan(trial.points), np.isnan(pts))
+
+
+@pytest.mark.slow
+def test_numpy_writer_equals_ezc3d_when_rotation_data_start_wraps(tmp_path: Path) -> None:
+    """33 markers x 65535 frames: 34.6 MB of frames, past 65535 blocks: ezc3d stores
+    ROTATION:DATA_START modulo 65536 (and POINT:FRAMES as 0xFFFF)."""
+    rng = np.random.default_rng(1)
+    n, m = MAX_FRAMES, 33
+    pts = rng.normal(0.0, 100.0, size=(n, m, 3)).astype(np.float32).astype(np.float64)
+    pts[rng.random((n, m)) < 0.02] = np.nan
+    kwargs = {
+        "rate_hz": 120.0,
+        "start_tc_frame": None,
+        "start_subframe": 0,
+        "subframes_per_frame": 4,
+        "subject_prefix": "F01",
+        "first_frame": 0,
+    }
+    mine, ezc = _write_both(
+        tmp_path, "wrap", [f"M{i}" for i in range(m)], pts, None, **kwargs
+    )
+    assert mine == ezc
+
+
+def test_write_c3d_and_write_segment_equal_ezc3d(tmp_path: Path) -> None:
+    """The public writers take the numpy path and write what ezc3d writes."""
+    pts, _ = _trial_arrays(400)
+    res = np.random.default_rng(8).uniform(0.0, 2.0, size=pts.shape[:2])
+    src = tmp_path / "take.c3d"
+    write_c3d(
+        src, LABELS, pts, start_timecode="00:09:59;20", subject_prefix="F01", residuals=res
+    )
+    tc = parse_timecode("00:09:59;20")
+    _, ezc = _write_both(
+        tmp_path,
+        "take_ref",
+        LABELS,
+        pts,
+        res,
+        rate_hz=120.0,
+        start_tc_frame=tc,
+        start_subframe=0,
+        subframes_per_frame=4,
+        subject_prefix="F01",
+        first_frame=0,
+    )
+    assert src.read_bytes() == ezc
+    trial = read_c3d(src)
+    clip = tmp_path / "clip.c3d"
+    write_segment(trial, clip, 40, 168, start_tc_frame=tc + 10)
+    window = np.asarray(trial.points[40:208])
+    _, ezc_clip = _write_both(
+        tmp_path,
+        "clip_ref",
+        list(trial.labels),
+        window,
+        np.asarray(trial.residuals[40:208], dtype=np.float64),
+        rate_hz=trial.rate_hz,
+        start_tc_frame=tc + 10,
+        start_subframe=0,
+        subframes_per_frame=4,
+        subject_prefix=None,
+        first_frame=0,
+    )
+    assert clip.read_bytes() == ezc_clip
+
+
+def test_writer_falls_back_to_ezc3d_when_the_template_check_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A template that does not reproduce ezc3d's check file is refused (with a warning)
+    and the file is written through ezc3d: same bytes, just slower."""
+    from corpus_tools.io import c3d_write
+
+    real = c3d_write.parse_template
+
+    def broken(blob: bytes) -> c3d_write.C3DTemplate | None:
+        tpl = real(blob)
+        assert tpl is not None
+        offsets = dict(tpl.offsets)
+        offsets[("ROTATION", "DATA_START")] += 2  # patch the wrong bytes
+        return c3d_write.C3DTemplate(
+            tpl.head,
+            tpl.data_start_block,
+            tpl.n_points,
+            tpl.residual_divisor_mm,
+            offsets,
+            tpl.has_timecode,
+        )
+
+    labels = ["FALLBACK_A", "FALLBACK_B"]  # a label set no other test caches
+    monkeypatch.setattr(c3d_module, "parse_template", broken)
+    c3d_module._template.cache_clear()
+    pts = np.random.default_rng(4).normal(0.0, 100.0, size=(50, 2, 3))
+    kwargs = {
+        "rate_hz": 120.0,
+        "start_tc_frame": 1234,
+        "start_subframe": 0,
+        "subframes_per_frame": 4,
+        "subject_prefix": None,
+        "first_frame": 0,
+    }
+    with pytest.warns(RuntimeWarning, match="does not reproduce ezc3d's bytes"):
+        mine, ezc = _write_both(tmp_path, "fb", labels, pts, None, **kwargs)
+    assert mine == ezc
+    assert c3d_module._template(tuple(labels), 120.0, None, True) is None  # cached
+    c3d_module._template.cache_clear()
+
+
+def test_encode_frames_words() -> None:
+    """The four words of a point, against values computed by hand."""
+    from corpus_tools.io.c3d_write import encode_frames
+
+    divisor = float(np.float32(RESIDUAL_STEP_MM))
+    pts = np.array([[[1.0, -2.5, 1e39], [np.nan, 0.0, 0.0], [0.0, 0.0, 0.0]]])
+    res = np.array([[2.555, -1.0, 0.005]])  # 255 + 1/2 quanta, a gap, 1/2 quantum
+    out = encode_frames(pts, res, divisor)
+    assert out.dtype == np.dtype("<f4") and out.shape == (1, 3, 4)
+    np.testing.assert_array_equal(out[0, 0], [1.0, -2.5, np.inf, 255 * 256.0])
+    np.testing.assert_array_equal(out[0, 1], [0.0, 0.0, 0.0, -1.0])
+    np.testing.assert_array_equal(out[0, 2], [0.0, 0.0, 0.0, 0.0])  # valid, residual 0
+    with pytest.raises(ValueError, match=r"0\.\.255"):
+        encode_frames(pts[:, :1], np.array([[2.57]]), divisor)

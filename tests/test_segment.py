@@ -8,7 +8,8 @@ then checked against its sources and the truth:
   band-limited GCC-PHAT over the first and the last 0.5 s (|lag| <= 0.5 ms); the samples
   equal the DAT interpolated (windowed sinc, independent of soxr) at the truth positions;
 * mocap: the frames equal the source C3D frames at the index the truth timecodes give,
-  gaps stay gaps, labels unprefixed, TIMECODE = tc_in;
+  gaps stay gaps, labels unprefixed, TIMECODE = tc_in; the file is byte for byte what
+  ezc3d 1.7.2 writes for the same frames (the bytes of the released corpus);
 * the three lengths agree.
 """
 
@@ -27,6 +28,7 @@ from corpus_tools import audio_cut
 from corpus_tools.cli import main as cli_main
 from corpus_tools.errors import CorpusError
 from corpus_tools.inventory import read_inventory
+from corpus_tools.io import c3d as c3d_module
 from corpus_tools.io.c3d import read_c3d
 from corpus_tools.io.dv import DV_FRAME_BYTES, read_dv_audio, read_frame_timecodes
 from corpus_tools.plan import index_by_take, make_plan, plan_json_text, read_plan
@@ -305,6 +307,36 @@ def test_mocap_frames_are_the_source_frames_at_the_truth_index(
         gaps += int((clip.residuals < 0).sum())
         assert np.array_equal(clip.residuals < 0, np.isnan(clip.points).any(axis=2))
     assert gaps > 0  # the sample has occlusions: gaps were carried over as residual -1
+
+
+def test_mocap_clips_are_the_bytes_ezc3d_writes(built, sample_session, tmp_path):
+    """Segment writes clips with the numpy writer; ezc3d (the writer of the released
+    corpus) writes the same source frames to the same bytes."""
+    n = 0
+    for pattern, take, item, paths in _clips(built):
+        first, count = item["mocap_first_index"], item["n_mocap_frames"]
+        window = read_c3d(
+            sample_session / pattern / take["c3d"], frames=(first, first + count)
+        )
+        points = np.asarray(window.points)
+        stored = np.asarray(window.residuals, dtype=np.float64)
+        ref = tmp_path / f"{pattern}-{item['item_id']}.c3d"
+        c3d_module._write(
+            ref,
+            window.labels,
+            points,
+            c3d_module._quantized_residuals(points, stored, ref),
+            rate_hz=window.rate_hz,
+            start_tc_frame=parse_timecode(item["tc_in"]),
+            start_subframe=0,
+            subframes_per_frame=4,
+            subject_prefix=None,
+            first_frame=0,
+            engine="ezc3d",
+        )
+        assert ref.read_bytes() == paths["mocap"].read_bytes(), (pattern, item["item_id"])
+        n += 1
+    assert n == 18
 
 
 # ---------------------------------------------------------------- determinism, failures

@@ -1,4 +1,4 @@
-"""Read and write Vicon-style C3D motion capture trials (through ezc3d).
+"""Read and write Vicon-style C3D motion capture trials (numpy, ezc3d for the rest).
 
 Why this module exists
 ----------------------
@@ -12,8 +12,16 @@ Reading: Intel floating-point files (what Vicon Nexus and :func:`write_c3d` prod
 read with numpy through a memory map (:mod:`corpus_tools.io.c3d_raw`), bit-identical to
 ezc3d but about 10x faster and with memory for the requested window only; other files
 (DEC, integer data, rotations) go through ezc3d, which builds one C++ object per point and
-frame (137 markers x 36000 frames: 7.5 s and 1.2 GB, against 1.0 s and 0.3 GB). Writing
-goes through ezc3d. Traps of ezc3d 1.7.2 that this module hides (measured):
+frame (137 markers x 36000 frames: 7.5 s and 1.2 GB, against 1.0 s and 0.3 GB).
+
+Writing produces the bytes ezc3d 1.7.2 writes (the released corpus holds those), but with
+numpy (:mod:`corpus_tools.io.c3d_write`): ezc3d writes the header and parameters of a
+1-frame file once per label set, rate, subject and TIMECODE presence (a cached
+*template*), the per-file fields are patched and the frames encoded with numpy, about 20x
+faster than ezc3d and without its ~3 MB leak per write. A template is used only after the
+numpy writer has reproduced a second ezc3d file byte for byte; otherwise (or with
+``engine="ezc3d"`` in :func:`_write`) the file is written through ezc3d. Traps of ezc3d
+1.7.2 that this module hides (measured):
 
 * a truncated file reads "successfully" with fewer frames, and ezc3d rewrites the header
   frame range and ``POINT:FRAMES`` to what it read, so truncation is detected here from the
