@@ -335,16 +335,28 @@ def map_motion(assignment: Assignment, motion_mm: np.ndarray) -> np.ndarray:
             f"motion must have shape (n_frames, {len(assignment.markers)}, 3), "
             f"got {m.shape}"
         )
-    have = np.isfinite(m).all(axis=2)  # (F, M)
-    filled = np.where(have[:, :, None], m, 0.0)
+    n_frames, n_markers, _ = m.shape
+    have = _finite_xyz(m)  # (F, M)
+    # one sparse product for the three coordinates and the weight sum: the right-hand
+    # side is (M, 4, F) so each marker's row is contiguous; Σ_j w_vj x_j is summed in
+    # the same order as four separate products, so the values are the same
+    rhs = np.empty((n_markers, 4, n_frames))
+    rhs[:, :3, :] = m.transpose(1, 2, 0)
+    np.copyto(rhs[:, :3, :], 0.0, where=~have.T[:, None, :])
+    rhs[:, 3, :] = have.T
     w = assignment.weights
-    den = (w @ have.T.astype(np.float64)).T  # (F, V)
-    num = np.stack([(w @ filled[:, :, k].T).T for k in range(3)], axis=2)  # (F, V, 3)
+    acc = (w @ rhs.reshape(n_markers, 4 * n_frames)).reshape(w.shape[0], 4, n_frames)
+    den = acc[:, 3, :].T  # (F, V)
+    out = np.empty((n_frames, w.shape[0], 3))
     with np.errstate(invalid="ignore", divide="ignore"):
-        out = num / den[:, :, None]
+        np.divide(acc[:, :3, :].transpose(2, 0, 1), den[:, :, None], out=out)
     out[den <= _EPS] = np.nan
-    # C order, so the reshapes downstream (table, PCA) are views, not copies
-    return np.ascontiguousarray(out)
+    return out
+
+
+def _finite_xyz(a: np.ndarray) -> np.ndarray:
+    """``np.isfinite(a).all(axis=-1)`` for a last axis of 3, without the slow reduction."""
+    return np.isfinite(a[..., 0]) & np.isfinite(a[..., 1]) & np.isfinite(a[..., 2])
 
 
 # --------------------------------------------------------------------------- inputs
@@ -415,7 +427,7 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
     missing = [c for c in _MARKER_COLUMNS if c not in schema.names]
     if missing:
         raise CorpusError(f"markers table lacks column(s) {', '.join(missing)}", path=path)
-    table = parquet.read(columns=list(_MARKER_COLUMNS))
+    table = parquet.read(columns=list(_MARKER_COLUMNS), use_threads=False)
     if table.num_rows == 0:
         raise CorpusError("markers table has no rows", path=path)
     utt = table.column("utterance_id").combine_chunks()
@@ -425,13 +437,11 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
             f"expected one utterance per markers file, found {len(uniq)}: {uniq[:3]}",
             path=path,
         )
-    frame = table.column("frame").to_numpy().astype(np.int64)
-    time_s = table.column("time_s").to_numpy().astype(np.float64)
+    frame = _to_numpy(table.column("frame")).astype(np.int64)
+    time_s = _to_numpy(table.column("time_s")).astype(np.float64)
     codes, dictionary = _marker_codes(table.column("marker"), path)
-    xyz = np.column_stack(
-        [table.column(c).to_numpy(zero_copy_only=False).astype(np.float64) for c in "xyz"]
-    )
-    valid = table.column("valid").to_numpy(zero_copy_only=False).astype(bool)
+    xyz = np.column_stack([_to_numpy(table.column(c)).astype(np.float64) for c in "xyz"])
+    valid = _to_numpy(table.column("valid")).astype(bool)
     xyz[~valid] = np.nan
     grid = _regular_grid(frame, codes)
     if grid is not None:
@@ -489,12 +499,57 @@ def _marker_codes(column: pa.ChunkedArray, path: Path) -> tuple[np.ndarray, list
             and pa.types.is_string(marker.type.value_type)
             and len(set(dictionary)) == len(dictionary)
         ):
-            codes = marker.indices.to_numpy(zero_copy_only=False)
+            codes = _to_numpy(marker.indices)
             return codes.astype(np.int64), dictionary
         marker = marker.cast(pa.string())  # re-encode: chunks may have had own dictionaries
     marker = pc.dictionary_encode(marker)
-    codes = marker.indices.to_numpy(zero_copy_only=False).astype(np.int64)
+    codes = _to_numpy(marker.indices).astype(np.int64)
     return codes, marker.dictionary.to_pylist()
+
+
+_NUMPY_TYPES = {
+    pa.int8(): np.int8,
+    pa.int16(): np.int16,
+    pa.int32(): np.int32,
+    pa.int64(): np.int64,
+    pa.uint8(): np.uint8,
+    pa.uint16(): np.uint16,
+    pa.uint32(): np.uint32,
+    pa.uint64(): np.uint64,
+    pa.float32(): np.float32,
+    pa.float64(): np.float64,
+}
+_ARROW_TYPES = {np.dtype(v): k for k, v in _NUMPY_TYPES.items()}
+
+
+def _to_numpy(column: pa.ChunkedArray | pa.Array) -> np.ndarray:
+    """A numeric or boolean Arrow column without nulls as a (read-only) numpy array.
+
+    Why not ``to_numpy``: pyarrow imports pandas on its first ``to_numpy`` or
+    ``pa.array`` (0.2-0.3 s, a quarter of a take job's start-up), and this stage needs
+    nothing of pandas. Columns with nulls or of other types take ``to_numpy`` (NaN for
+    a null float).
+    """
+    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    if arr.null_count == 0 and pa.types.is_boolean(arr.type):
+        bits = np.unpackbits(np.frombuffer(arr.buffers()[1], np.uint8), bitorder="little")
+        return bits[arr.offset : arr.offset + len(arr)].view(bool)
+    dtype = _NUMPY_TYPES.get(arr.type)
+    if arr.null_count or dtype is None:
+        return arr.to_numpy(zero_copy_only=False)
+    size = np.dtype(dtype).itemsize
+    return np.frombuffer(arr.buffers()[1], dtype, count=len(arr), offset=arr.offset * size)
+
+
+def _from_numpy(values: np.ndarray) -> pa.Array:
+    """A 1-D numeric numpy array as an Arrow array without nulls (NaN stays a value).
+
+    The same array as ``pa.array(values)`` (see :func:`_to_numpy` for why not that).
+    """
+    values = np.ascontiguousarray(values)
+    return pa.Array.from_buffers(
+        _ARROW_TYPES[values.dtype], values.size, [None, pa.py_buffer(values)]
+    )
 
 
 def _regular_grid(frame: np.ndarray, codes: np.ndarray) -> tuple[int, np.ndarray] | None:
@@ -667,12 +722,12 @@ def vertex_motion_table(
     flat = motion_mm.reshape(-1, 3).astype(np.float32)
     columns = [
         _repeated_string(utterance_id, n_frames * n_vertices),
-        pa.array(np.repeat(np.asarray(frames, dtype=np.int32), n_vertices)),
-        pa.array(np.repeat(np.asarray(time_s, dtype=np.float64), n_vertices)),
-        pa.array(np.tile(np.arange(n_vertices, dtype=np.int32), n_frames)),
-        pa.array(flat[:, 0]),
-        pa.array(flat[:, 1]),
-        pa.array(flat[:, 2]),
+        _from_numpy(np.repeat(np.asarray(frames, dtype=np.int32), n_vertices)),
+        _from_numpy(np.repeat(np.asarray(time_s, dtype=np.float64), n_vertices)),
+        _from_numpy(np.tile(np.arange(n_vertices, dtype=np.int32), n_frames)),
+        _from_numpy(flat[:, 0]),
+        _from_numpy(flat[:, 1]),
+        _from_numpy(flat[:, 2]),
     ]
     schema = FACE_SCHEMA
     if metadata is not None:
@@ -764,7 +819,7 @@ def fill_for_playback(motion_mm: np.ndarray, time_s: np.ndarray) -> np.ndarray:
     rest (0).
     """
     out = np.array(motion_mm, dtype=np.float64, copy=True, order="C")
-    bad = ~np.isfinite(out).all(axis=2)  # (F, V)
+    bad = ~_finite_xyz(out)  # (F, V)
     if not bad.any():
         return out
     for v in np.flatnonzero(bad.any(axis=0)):
@@ -806,11 +861,13 @@ def facemap_utterance(
         extras (mesh name and hash, pattern, …).
     """
     motion = map_motion(assignment, marker_motion(frames, rest_mm, assignment.markers))
-    motion = np.round(motion / QUANTUM_MM) * QUANTUM_MM
+    motion /= QUANTUM_MM  # in place: same values as np.round(m / q) * q
+    np.round(motion, out=motion)
+    motion *= QUANTUM_MM
     unmapped = assignment.unmapped
     mapped = np.ones(mesh.n_vertices, dtype=bool)
     mapped[unmapped] = False
-    nan = ~np.isfinite(motion).all(axis=2)
+    nan = ~_finite_xyz(motion)
     n_mapped = int(mapped.sum()) * motion.shape[0]
     missing = float(nan[:, mapped].sum() / n_mapped) if n_mapped else 0.0
     meta = dict(metadata or {})

@@ -86,7 +86,9 @@ def reconstruct_mm(targets_m: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """Σ_k weights[:, k] · targets_m[k], in mm; shape (n_frames, n_vertices, 3)."""
     t = np.asarray(targets_m, dtype=np.float64)
     w = np.asarray(weights, dtype=np.float64)
-    return (w @ t.reshape(t.shape[0], -1)).reshape(w.shape[0], t.shape[1], 3) * MM_PER_M
+    out = w @ t.reshape(t.shape[0], -1)
+    out *= MM_PER_M
+    return out.reshape(w.shape[0], t.shape[1], 3)
 
 
 def pca_morph_clip(
@@ -140,7 +142,9 @@ def _euclidean_mm(diff: np.ndarray) -> np.ndarray:
     gives, without numpy's slow reduction over an axis of length 3.
     """
     sq = diff * diff
-    return np.sqrt(sq[:, :, 0] + sq[:, :, 1] + sq[:, :, 2])
+    out = sq[:, :, 0] + sq[:, :, 1]
+    out += sq[:, :, 2]
+    return np.sqrt(out, out=out)
 
 
 def _choose_rank(
@@ -207,7 +211,9 @@ def _leading_svd(xc: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.nda
     small_side = n <= m
     gram = xc @ xc.T if small_side else xc.T @ xc
     size = gram.shape[0]
-    evals, evecs = scipy.linalg.eigh(gram, subset_by_index=[size - k, size - 1])
+    evals, evecs = scipy.linalg.eigh(
+        gram, subset_by_index=[size - k, size - 1], overwrite_a=True, check_finite=False
+    )
     order = np.argsort(evals)[::-1]
     evals, evecs = evals[order], evecs[:, order]
     s = np.sqrt(np.maximum(evals, 0.0))

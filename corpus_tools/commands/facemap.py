@@ -20,11 +20,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import multiprocessing
+import os
 import sys
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
+
+if TYPE_CHECKING:  # the heavy modules are imported when the command runs
+    import numpy as np
+
+    from corpus_tools.facemap import Assignment, FaceSummary
+    from corpus_tools.facemesh import FaceMesh
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -85,11 +97,19 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         default=3,
         help="markers per vertex (default 3, the paper's)",
     )
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="utterances mapped in parallel by this many worker processes (default 1; "
+        "outputs are the same for any value)",
+    )
     parser.set_defaults(func=run)
     return parser
 
 
 def run(args: argparse.Namespace) -> int:
+    _single_blas_thread()
     from corpus_tools import facemap, facemesh
     from corpus_tools.layout import read_layout
 
@@ -101,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
         raise CorpusError(f"--max-error-mm must be positive, got {args.max_error_mm}")
     if args.max_components < 1:
         raise CorpusError(f"--max-components must be at least 1, got {args.max_components}")
+    if args.jobs < 1:
+        raise CorpusError(f"--jobs must be at least 1, got {args.jobs}")
     stems = [p.stem for p in args.markers]
     dup = sorted({s for s in stems if stems.count(s) > 1})
     if dup:
@@ -149,20 +171,17 @@ def run(args: argparse.Namespace) -> int:
         "max_distance_mm": assignment.max_distance_mm,
         "rest": "reference" if args.reference is not None else "placement",
     }
+    job = _Job(
+        mesh,
+        assignment,
+        rest,
+        args.face_dir,
+        args.max_error_mm,
+        args.max_components,
+        provenance,
+    )
     records = []
-    for path in args.markers:
-        frames = facemap.read_marker_frames(path)
-        summary = facemap.facemap_utterance(
-            frames,
-            mesh,
-            assignment,
-            rest,
-            args.face_dir / f"{path.stem}.parquet",
-            args.face_dir / f"{path.stem}.glb",
-            max_error_mm=args.max_error_mm,
-            max_components=args.max_components,
-            metadata=provenance,
-        )
+    for summary in _map_all(job, list(args.markers), args.jobs):
         records.append(summary.as_record())
         print(
             f"{summary.utterance_id}: K={summary.face_pca_components} "
@@ -172,3 +191,82 @@ def run(args: argparse.Namespace) -> int:
         )
     write_text_atomic(args.summary, json.dumps(records, indent=2, sort_keys=True) + "\n")
     return 0
+
+
+def _single_blas_thread() -> None:
+    """Default the BLAS to one thread, as Snakemake does for a ``threads: 1`` job.
+
+    Why: the PCA's eigen-decomposition rounds differently with another thread count, so
+    a hand run on a multi-core machine would write other ``.glb`` bytes than the
+    workflow (measured: 30 of 126 clips of a take), and two BLAS threads on two busy
+    cores made the job twice as slow. Parallelism comes from ``--jobs`` instead. An
+    explicit setting in the environment is kept; without effect once numpy is loaded.
+    """
+    if "numpy" in sys.modules:
+        return
+    for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+
+
+@dataclass(frozen=True)
+class _Job:
+    """What every utterance of the job shares (computed once, sent once to a worker)."""
+
+    mesh: FaceMesh
+    assignment: Assignment
+    rest_mm: dict[str, np.ndarray]
+    face_dir: Path
+    max_error_mm: float
+    max_components: int
+    provenance: dict[str, object]
+
+    def map_one(self, path: Path) -> FaceSummary:
+        from corpus_tools import facemap
+
+        return facemap.facemap_utterance(
+            facemap.read_marker_frames(path),
+            self.mesh,
+            self.assignment,
+            self.rest_mm,
+            self.face_dir / f"{path.stem}.parquet",
+            self.face_dir / f"{path.stem}.glb",
+            max_error_mm=self.max_error_mm,
+            max_components=self.max_components,
+            metadata=self.provenance,
+        )
+
+
+def _map_all(job: _Job, paths: list[Path], n_jobs: int) -> Iterator[FaceSummary]:
+    """The summaries in the order of ``paths``, mapped here or by ``n_jobs`` workers.
+
+    Workers are spawned (not forked: pyarrow's and BLAS's threads do not survive a
+    fork safely) and get the job once; each holds one utterance at a time, so the
+    job's memory is about ``n_jobs`` times that of one utterance.
+    """
+    n_jobs = min(n_jobs, len(paths))
+    if n_jobs <= 1:
+        for path in paths:
+            yield job.map_one(path)
+        return
+    context = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(
+        n_jobs, mp_context=context, initializer=_init_worker, initargs=(job,)
+    )
+    try:
+        yield from pool.map(_worker_map_one, paths)
+    finally:
+        # on a failure, stop at once: utterances not started are not mapped
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+_WORKER_JOB: _Job | None = None
+
+
+def _init_worker(job: _Job) -> None:
+    global _WORKER_JOB
+    _WORKER_JOB = job
+
+
+def _worker_map_one(path: Path) -> FaceSummary:
+    assert _WORKER_JOB is not None
+    return _WORKER_JOB.map_one(path)
