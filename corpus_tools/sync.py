@@ -547,17 +547,22 @@ class _Envelope:
             return x
         return self.down.resample_chunk(np.ascontiguousarray(x, np.float32), last=last)
 
-    def feed(self, x: np.ndarray) -> None:
-        y = self.band.feed(self._mid(x))
+    def feed(self, x: np.ndarray) -> np.ndarray:
+        """Take the next full-rate block; returns the mid-rate samples it completed."""
+        m = self._mid(x)
+        y = self.band.feed(m)
         self._stage2(self.low.feed(y * y))
+        return m
 
-    def finish(self) -> np.ndarray:
-        y = self.band.feed(self._mid(np.zeros(0, np.float32), last=True))
+    def finish(self) -> tuple[np.ndarray, np.ndarray]:
+        """The envelope, and the last mid-rate samples (held back by the decimator)."""
+        m = self._mid(np.zeros(0, np.float32), last=True)
+        y = self.band.feed(m)
         self._stage2(self.low.feed(y * y))
         y = self.band.finish()
         self._stage2(self.low.feed(y * y))
         self._stage2(self.low.finish(), last=True)
-        return np.concatenate(self.out)
+        return np.concatenate(self.out), m
 
 
 class _Windows:
@@ -597,18 +602,40 @@ class _Windows:
 @dataclass(frozen=True)
 class _Video:
     envelope: np.ndarray  # (n / q,) float32, see _Envelope
-    windows: dict[int, np.ndarray]  # window index -> (window,) float32
-    hop: int  # samples between window indices
+    windows: dict[int, np.ndarray]  # window index -> (window / factor,) float32
+    hop: int  # full-rate samples between window indices
     step: int  # window indices kept are multiples of this
     n_samples: int
+    factor: int = 1  # the windows are kept at rate_hz / factor, see _window_factor
+
+
+def _window_factor(rate_hz: int, params: SyncParams) -> int:
+    """Decimation factor of the kept video windows: the envelope's mid rate, or 1.
+
+    The windows' correlations only use the band (``band_hz``, 4.4 kHz at most with its
+    taper), so the windows are kept, and transformed, at the envelope's mid rate (a
+    quarter of the samples at 48 kHz: a quarter of the memory and of the FFT work)
+    and their band-limited cross-spectra are inverse-transformed at the full rate: the
+    same correlation, on the same full-rate lag grid, as from full-rate windows. Window,
+    hop and sub-window lengths must be whole numbers of mid-rate samples, else 1.
+    """
+    d = rate_hz // _mid_rate(rate_hz, params)
+    n_win = round(params.window_s * rate_hz)
+    hop = round(params.hop_s * rate_hz)
+    if d > 1 and n_win % d == 0 and hop % d == 0 and (n_win // _SUBWINDOWS) % d == 0:
+        return d
+    return 1
 
 
 def _read_video(
     video: np.ndarray | Iterable[np.ndarray], rate_hz: int, params: SyncParams
 ) -> _Video:
     env = _Envelope(rate_hz, params)
+    d = _window_factor(rate_hz, params)
     win = _Windows(
-        round(params.hop_s * rate_hz), round(params.window_s * rate_hz), params.max_windows
+        round(params.hop_s * rate_hz) // d,
+        round(params.window_s * rate_hz) // d,
+        params.max_windows,
     )
     blocks: Iterable[np.ndarray]
     if isinstance(video, np.ndarray):
@@ -617,20 +644,26 @@ def _read_video(
         )
     else:
         blocks = video
-    pos = 0
+    pos = 0  # full-rate samples read
+    pos_win = 0  # samples given to the windows (full or mid rate)
     for block in blocks:
         x = _mono(block, None)
-        env.feed(x)
-        win.feed(x, pos)
+        m = env.feed(x)
+        w = x if d == 1 else m
+        win.feed(w, pos_win)
         pos += x.shape[0]
-    return _Video(env.finish(), win.done, win.hop, win.step, pos)
+        pos_win += w.shape[0]
+    envelope, m = env.finish()
+    if d > 1:
+        win.feed(m, pos_win)
+    return _Video(envelope, win.done, win.hop * d, win.step, pos, d)
 
 
 def _source_envelope(source: AudioSource, rate_hz: int, params: SyncParams) -> np.ndarray:
     env = _Envelope(rate_hz, params)
     for block in source.iter_blocks(BLOCK_FRAMES):
         env.feed(_mono(block, params.dat_channel))
-    return env.finish()
+    return env.finish()[0]
 
 
 # --------------------------------------------------------------------------- correlation
@@ -661,37 +694,31 @@ def _band_bins(n_fft: int, rate_hz: float, band_hz: tuple[float, float]) -> slic
     return slice(int(nz[0]), int(nz[-1]) + 1) if nz.size else slice(0, 0)
 
 
-def _gcc_phat_spec(
-    g: np.ndarray, n_fft: int, weight: np.ndarray, beta: float, band: slice | None = None
-) -> np.ndarray:
-    """Inverse of the PHAT-weighted cross-spectrum ``g`` (``rfft`` bins; overwritten).
-
-    With ``band`` (the bins where ``weight`` is not zero) only those bins are weighted;
-    the others are zero either way.
-    """
-    if band is not None:
-        gb = g[band]
-        mag = np.abs(gb)
-        gb *= weight[band] / (mag**beta + np.float32(1e-12) * (mag.max() ** beta + 1e-30))
-        g[: band.start] = 0.0
-        g[band.stop :] = 0.0
-        return sfft.irfft(g, n_fft)
-    mag = np.abs(g)
-    g *= weight / (mag**beta + np.float32(1e-12) * (mag.max() ** beta + 1e-30))
-    return sfft.irfft(g, n_fft)
-
-
-def _gcc_phat(
-    ref_spec: np.ndarray,
-    x: np.ndarray,
+def _band_xcorr(
+    spec: np.ndarray,
+    ref_conj: np.ndarray,
     n_fft: int,
     weight: np.ndarray,
+    band: slice,
     beta: float,
-    band: slice | None = None,
 ) -> np.ndarray:
-    """GCC-PHAT ``c[tau] = sum_n x[n] ref[n + tau]`` (circular, length ``n_fft``)."""
-    g = ref_spec * np.conj(sfft.rfft(x, n_fft))
-    return _gcc_phat_spec(g, n_fft, weight, beta, band)
+    """Full-rate GCC-PHAT from band-limited spectra (possibly of decimated signals).
+
+    ``spec`` and ``ref_conj`` are the ``band`` bins of a segment's ``rfft`` and of the
+    conjugate ``rfft`` of a (sub-)window, both of length ``n_fft / factor`` at the mid
+    rate; their bin ``k`` is the frequency of bin ``k`` of a length-``n_fft`` full-rate
+    transform, and the band lies below the mid rate's Nyquist frequency. The weighted
+    cross-spectrum, zero outside the band, is inverse-transformed at ``n_fft``: the
+    band-limited correlation on the full-rate lag grid (length ``n_fft``). PHAT divides
+    each bin by its magnitude, so the transforms' scale (a decimated signal has
+    ``factor`` times fewer samples) does not matter.
+    """
+    gb = spec * ref_conj
+    mag = np.abs(gb)
+    gb *= weight[band] / (mag**beta + np.float32(1e-12) * (mag.max() ** beta + 1e-30))
+    g = np.zeros(n_fft // 2 + 1, np.complex128)
+    g[band] = gb
+    return sfft.irfft(g, n_fft)
 
 
 def _parabolic(c: np.ndarray, i: int) -> float:
@@ -723,6 +750,47 @@ class _WindowLag:
     sign: int = 1  # sign of the correlation peak
 
 
+_RESAMPLE_MARGIN = 512
+"""Extra DAT samples read on each side of a resampled segment and cut off again (a
+multiple of any window factor): soxr's filters (at most about 10 ms long here) see real
+audio at the segment's edges instead of zeros, so the segment is a cut of the
+continuously resampled tape, as a full-rate segment is a cut of the tape."""
+
+
+def _dat_segment(
+    dat: AudioSource,
+    j0: int,
+    j1: int,
+    ratio: float,
+    factor: int,
+    rate_hz: int,
+    channel: int | None,
+) -> tuple[np.ndarray, float]:
+    """The tape over ``[j0, j1)`` (zeros off the tape) on a grid of ``factor * ratio``.
+
+    Returns ``(seg, start)``: ``seg[m]`` is the (band-limited) tape at DAT sample
+    ``start + m * factor * ratio``, at the rate ``rate_hz / factor`` of the video clock;
+    ``j0 <= start < j0 + factor * ratio``. Without resampling (``ratio == 1``,
+    ``factor == 1``) it is the raw cut and ``start == j0``.
+    """
+    if ratio == 1.0 and factor == 1:
+        seg = np.zeros(j1 - j0)
+        lo, hi = max(j0, 0), min(j1, dat.n_frames)
+        if hi > lo:
+            seg[lo - j0 : hi - j0] = _mono(dat.read(lo, hi), channel)
+        return seg, float(j0)
+    a, b = j0 - _RESAMPLE_MARGIN, j1 + _RESAMPLE_MARGIN
+    raw = np.zeros(b - a)
+    lo, hi = max(a, 0), min(b, dat.n_frames)
+    if hi > lo:
+        raw[lo - a : hi - a] = _mono(dat.read(lo, hi), channel)
+    out = soxr.resample(raw, rate_hz * ratio, rate_hz // factor, quality=_RESAMPLE_QUALITY)
+    step = factor * ratio
+    m0 = math.ceil(_RESAMPLE_MARGIN / step)
+    m1 = min(math.ceil((j1 - a) / step), out.shape[0])
+    return out[m0:m1], a + m0 * step
+
+
 def _measure_windows(
     video: _Video,
     dat: AudioSource,
@@ -739,7 +807,8 @@ def _measure_windows(
     (before the polarity of the two recorders is known).
     """
     n_win = round(params.window_s * rate_hz)
-    taper = _tukey(n_win, 0.1)
+    d = video.factor
+    taper = _tukey(n_win // d, 0.1)
     guard = 0.01
     ratio = 1.0 + model.drift
     excl = max(1, round(1e-3 * rate_hz))
@@ -757,18 +826,19 @@ def _measure_windows(
         if hi - lo < n_win // 2:
             out.append(_WindowLag(t_c, math.nan, 0.0, False))
             continue
-        seg = np.zeros(j1 - j0)
-        seg[lo - j0 : hi - j0] = _mono(dat.read(lo, hi), params.dat_channel)
-        if model.drift != 0.0:  # onto the video clock: seg_rs[n] = seg(n * ratio)
-            seg = soxr.resample(seg, rate_hz * ratio, rate_hz, quality=_RESAMPLE_QUALITY)
-        tau_pred = (p0 - j0) / ratio
+        # onto the video clock and the windows' rate: seg[m] = tape(start + m d ratio)
+        seg, start = _dat_segment(dat, j0, j1, ratio, d, rate_hz, params.dat_channel)
+        tau_pred = (p0 - start) / ratio
         # Circular correlation of the segment's length: lags 0 .. len - n_win do not wrap.
-        n_fft = sfft.next_fast_len(seg.shape[0], real=True)
+        n_fft_mid = sfft.next_fast_len(seg.shape[0], real=True)
+        n_fft = d * n_fft_mid
         weight = _band_weight(n_fft, rate_hz, params.band_hz)
         band = _band_bins(n_fft, rate_hz, params.band_hz)
-        spec = sfft.rfft(seg, n_fft)
-        c = _gcc_phat(spec, v * taper, n_fft, weight, params.phat_beta, band)
-        n_lag = seg.shape[0] - n_win + 1
+        spec = sfft.rfft(seg, n_fft_mid)[band]
+        ref = np.conj(sfft.rfft(v * taper, n_fft_mid)[band])
+        c = _band_xcorr(spec, ref, n_fft, weight, band, params.phat_beta)
+        seg_len = d * seg.shape[0]  # in full-rate samples
+        n_lag = seg_len - n_win + 1
         c = c[:n_lag]
         h_s = h * rate_hz / ratio
         a = max(1, math.floor(tau_pred - h_s))
@@ -786,7 +856,7 @@ def _measure_windows(
             psr = min(psr, 1.0)
         tau = _parabolic(c, i)
         centre = (n_win - 1) / 2
-        dat_t = (j0 + ratio * (centre + tau)) / rate_hz
+        dat_t = (start + ratio * (centre + tau)) / rate_hz
         out.append(_WindowLag(t_c, dat_t - t_c, psr, inside, sign))
     return out
 
@@ -941,6 +1011,8 @@ def _sub_windows(
     """Cut the windows ``keys`` into sub-windows and transform them once."""
     n_win = round(params.window_s * rate_hz)
     n_sub = n_win // _SUBWINDOWS
+    d = video.factor
+    m_sub = n_sub // d  # at the windows' rate
     maxd = params.max_drift_ppm * 1e-6
     t_subs = [
         (k * video.hop + m * n_sub + n_sub / 2) / rate_hz
@@ -950,17 +1022,18 @@ def _sub_windows(
     t_rel = np.array(t_subs) - t_c
     span = float(np.max(np.abs(t_rel))) if t_rel.size else 0.0
     h = round((0.05 + maxd * span) * rate_hz)
-    n_fft = sfft.next_fast_len(n_win + 2 * h + 3, real=True)
-    hann = np.hanning(n_sub)
+    n_fft_mid = sfft.next_fast_len(-(-(n_win + 2 * h + 3) // d), real=True)
+    n_fft = d * n_fft_mid
+    band = _band_bins(n_fft, rate_hz, params.band_hz)
+    hann = np.hanning(m_sub)
     spectra = []
     for k in keys:
         v = video.windows[k].astype(np.float64)
         for m in range(_SUBWINDOWS):
-            sub = np.zeros(n_fft)
-            sub[m * n_sub : (m + 1) * n_sub] = v[m * n_sub : (m + 1) * n_sub] * hann
-            spectra.append(np.conj(sfft.rfft(sub, n_fft)))
+            sub = np.zeros(n_fft_mid)
+            sub[m * m_sub : (m + 1) * m_sub] = v[m * m_sub : (m + 1) * m_sub] * hann
+            spectra.append(np.conj(sfft.rfft(sub, n_fft_mid)[band]))
     weight = _band_weight(n_fft, rate_hz, params.band_hz)
-    band = _band_bins(n_fft, rate_hz, params.band_hz)
     return _SubWindows(tuple(keys), t_rel, h, n_fft, weight, band, tuple(spectra))
 
 
@@ -984,6 +1057,7 @@ def _check_candidate(
     over drift): about 1 for a wrong candidate, clearly more for the right one.
     """
     n_win = round(params.window_s * rate_hz)
+    factor = video.factor
     maxd = params.max_drift_ppm * 1e-6
     t_rel, h, n_fft = subs.t_rel, subs.h, subs.n_fft
     span = float(np.max(np.abs(t_rel))) if t_rel.size else 0.0
@@ -994,15 +1068,14 @@ def _check_candidate(
         j_nom = (v0 / rate_hz + lag_s) * rate_hz  # DAT sample of v0 at the candidate
         j0 = math.floor(j_nom) - h - 1
         j1 = j0 + n_win + 2 * h + 3
-        seg = np.zeros(j1 - j0)
-        lo, hi = max(j0, 0), min(j1, dat.n_frames)
-        if hi > lo:
-            seg[lo - j0 : hi - j0] = _mono(dat.read(lo, hi), params.dat_channel)
-        spec = sfft.rfft(seg, n_fft)
+        # at the windows' rate: seg[m] = tape(j0 + m factor)
+        seg, _ = _dat_segment(dat, j0, j1, 1.0, factor, rate_hz, params.dat_channel)
+        spec = sfft.rfft(seg, n_fft // factor)[subs.band]
         base = round(j_nom) - j0  # lag index of "exactly the candidate" for sample 0
         for _ in range(_SUBWINDOWS):
-            g = spec * subs.spectra[row]
-            c = _gcc_phat_spec(g, n_fft, subs.weight, params.phat_beta, subs.band)
+            c = _band_xcorr(
+                spec, subs.spectra[row], n_fft, subs.weight, subs.band, params.phat_beta
+            )
             corr[row] = c[base - h : base + h + 1]
             row += 1
     step = 3.0 / (rate_hz * max(span, 1e-3))  # 1.5 samples at the farthest sub-window
