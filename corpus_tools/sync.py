@@ -694,6 +694,47 @@ def _band_bins(n_fft: int, rate_hz: float, band_hz: tuple[float, float]) -> slic
     return slice(int(nz[0]), int(nz[-1]) + 1) if nz.size else slice(0, 0)
 
 
+@functools.lru_cache(maxsize=64)
+def _zoom_plan(
+    n_fft: int, k0: int, n_bins: int, n_lags: int
+) -> tuple[int, np.ndarray, np.ndarray, np.ndarray]:
+    """Chirps of :func:`_zoom_irfft` (Bluestein), for one transform length and band."""
+    k = np.arange(n_bins, dtype=np.int64)
+    m = np.arange(n_lags, dtype=np.int64)
+    two_n = 2 * n_fft
+    # exp(i pi j^2 / N) with j^2 reduced modulo 2N in integers: exact phases
+    pre = np.exp(1j * np.pi * ((k * k) % two_n) / n_fft)
+    post = np.exp(1j * np.pi * (((m * m) % two_n) + 2 * ((k0 * m) % n_fft)) / n_fft)
+    post *= 2.0 / n_fft
+    size = sfft.next_fast_len(n_bins + n_lags - 1)
+    j = np.arange(-(n_bins - 1), n_lags, dtype=np.int64)
+    kernel = np.zeros(size, np.complex128)
+    kernel[: j.shape[0]] = np.exp(-1j * np.pi * ((j * j) % two_n) / n_fft)
+    return size, pre, post, sfft.fft(kernel)
+
+
+def _zoom_irfft(g_band: np.ndarray, band: slice, n_fft: int, n_lags: int) -> np.ndarray:
+    """``irfft(g, n_fft)[:n_lags]`` for a spectrum ``g`` that is zero outside ``band``.
+
+    ``c[t] = (2 / N) Re sum_k g[k] exp(2 pi i k t / N)`` over the band's bins only,
+    evaluated at the first ``n_lags`` lags by Bluestein's chirp transform: two FFTs of
+    about (band bins + lags) points instead of one of ``n_fft``. The windows need a few
+    thousand lags of a 100,000-point correlation whose band is a fifth of the bins, so
+    this is 3-5x cheaper than the full inverse transform, to rounding (1e-15 of the
+    peak). For many lags the full inverse transform is used.
+    """
+    k0, n_bins = band.start, band.stop - band.start
+    if 3 * (n_bins + n_lags) > n_fft:  # many lags: the full transform is cheaper
+        g = np.zeros(n_fft // 2 + 1, np.complex128)
+        g[band] = g_band
+        return sfft.irfft(g, n_fft)[:n_lags]
+    size, pre, post, kernel = _zoom_plan(n_fft, k0, n_bins, n_lags)
+    u = np.zeros(size, np.complex128)
+    np.multiply(g_band, pre, out=u[:n_bins])
+    y = sfft.ifft(sfft.fft(u) * kernel)[n_bins - 1 : n_bins - 1 + n_lags]
+    return (y * post).real
+
+
 def _band_xcorr(
     spec: np.ndarray,
     ref_conj: np.ndarray,
@@ -701,6 +742,7 @@ def _band_xcorr(
     weight: np.ndarray,
     band: slice,
     beta: float,
+    n_lags: int,
 ) -> np.ndarray:
     """Full-rate GCC-PHAT from band-limited spectra (possibly of decimated signals).
 
@@ -708,17 +750,15 @@ def _band_xcorr(
     conjugate ``rfft`` of a (sub-)window, both of length ``n_fft / factor`` at the mid
     rate; their bin ``k`` is the frequency of bin ``k`` of a length-``n_fft`` full-rate
     transform, and the band lies below the mid rate's Nyquist frequency. The weighted
-    cross-spectrum, zero outside the band, is inverse-transformed at ``n_fft``: the
-    band-limited correlation on the full-rate lag grid (length ``n_fft``). PHAT divides
-    each bin by its magnitude, so the transforms' scale (a decimated signal has
-    ``factor`` times fewer samples) does not matter.
+    cross-spectrum, zero outside the band, is inverse-transformed at ``n_fft`` (by
+    :func:`_zoom_irfft`): the band-limited correlation on the full-rate lag grid, lags
+    ``0 .. n_lags - 1``. PHAT divides each bin by its magnitude, so the transforms'
+    scale (a decimated signal has ``factor`` times fewer samples) does not matter.
     """
     gb = spec * ref_conj
     mag = np.abs(gb)
     gb *= weight[band] / (mag**beta + np.float32(1e-12) * (mag.max() ** beta + 1e-30))
-    g = np.zeros(n_fft // 2 + 1, np.complex128)
-    g[band] = gb
-    return sfft.irfft(g, n_fft)
+    return _zoom_irfft(gb, band, n_fft, n_lags)
 
 
 def _parabolic(c: np.ndarray, i: int) -> float:
@@ -836,10 +876,8 @@ def _measure_windows(
         band = _band_bins(n_fft, rate_hz, params.band_hz)
         spec = sfft.rfft(seg, n_fft_mid)[band]
         ref = np.conj(sfft.rfft(v * taper, n_fft_mid)[band])
-        c = _band_xcorr(spec, ref, n_fft, weight, band, params.phat_beta)
-        seg_len = d * seg.shape[0]  # in full-rate samples
-        n_lag = seg_len - n_win + 1
-        c = c[:n_lag]
+        n_lag = d * seg.shape[0] - n_win + 1  # lags that do not wrap
+        c = _band_xcorr(spec, ref, n_fft, weight, band, params.phat_beta, n_lag)
         h_s = h * rate_hz / ratio
         a = max(1, math.floor(tau_pred - h_s))
         b = min(n_lag - 1, math.ceil(tau_pred + h_s) + 1)
@@ -1074,7 +1112,13 @@ def _check_candidate(
         base = round(j_nom) - j0  # lag index of "exactly the candidate" for sample 0
         for _ in range(_SUBWINDOWS):
             c = _band_xcorr(
-                spec, subs.spectra[row], n_fft, subs.weight, subs.band, params.phat_beta
+                spec,
+                subs.spectra[row],
+                n_fft,
+                subs.weight,
+                subs.band,
+                params.phat_beta,
+                base + h + 1,
             )
             corr[row] = c[base - h : base + h + 1]
             row += 1

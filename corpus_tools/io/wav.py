@@ -5,10 +5,15 @@ once in blocks (for a decimated coarse pass) and then only the windows it needs,
 here ever loads a whole file unless asked to. :func:`probe_wav` refuses the files a studio
 actually produces by mistake (a 44.1 kHz export, a 24-bit capture, a mono bounce, an MP3
 renamed ``.wav``) with a message naming the file, before any stage trusts them.
+
+Raw ``int16`` reads of a plain 16-bit PCM RIFF file go straight to the bytes (``pread``,
+no libsndfile handle per call): a sync job makes about a thousand small reads and
+streams the whole tape once, about 3x faster so. Other files go through libsndfile.
 """
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -79,6 +84,72 @@ def _declared_frames(path: str | os.PathLike[str], block_align: int) -> int | No
                     return None
                 return size // block_align
             f.seek(size + (size & 1), os.SEEK_CUR)
+
+
+@functools.lru_cache(maxsize=32)
+def _pcm16_cached(path: str, _identity: tuple[int, ...]) -> tuple[int, int, int] | None:
+    with open(path, "rb") as f:
+        head = f.read(12)
+        if len(head) < 12 or head[:4] != b"RIFF" or head[8:12] != b"WAVE":
+            return None
+        channels = 0
+        while True:
+            chunk = f.read(8)
+            if len(chunk) < 8:
+                return None
+            cid, size = chunk[:4], int.from_bytes(chunk[4:], "little")
+            if cid == b"fmt ":
+                fmt = f.read(size)
+                if len(fmt) < 16:
+                    return None
+                tag = int.from_bytes(fmt[0:2], "little")
+                if tag == 0xFFFE and len(fmt) >= 26:  # WAVE_FORMAT_EXTENSIBLE
+                    tag = int.from_bytes(fmt[24:26], "little")
+                channels = int.from_bytes(fmt[2:4], "little")
+                bits = int.from_bytes(fmt[14:16], "little")
+                align = int.from_bytes(fmt[12:14], "little")
+                if tag != 1 or bits != 16 or channels < 1 or align != 2 * channels:
+                    return None
+                if size & 1:
+                    f.seek(1, os.SEEK_CUR)
+            elif cid == b"data":
+                if not channels or size in (0, 0xFFFFFFFF):
+                    return None
+                offset = f.tell()
+                frames = min(size, os.fstat(f.fileno()).st_size - offset) // (2 * channels)
+                return offset, frames, channels
+            else:
+                f.seek(size + (size & 1), os.SEEK_CUR)
+
+
+def _pcm16_layout(path: str | os.PathLike[str]) -> tuple[int, int, int] | None:
+    """(data offset in bytes, frames present, channels) of a plain 16-bit PCM RIFF file.
+
+    None for anything else (RF64, other sample formats, odd headers): those are read by
+    libsndfile. Cached per file identity (inode, size, mtime).
+    """
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return _pcm16_cached(
+        os.path.realpath(path), (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+    )
+
+
+def _pread_frames(
+    path: str | os.PathLike[str], layout: tuple[int, int, int], fd: int, start: int, k: int
+) -> np.ndarray:
+    offset, _, channels = layout
+    out = np.empty((k, channels), dtype="<i2")
+    got = os.preadv(fd, [out], offset + start * 2 * channels)
+    if got != out.nbytes:
+        raise CorpusError(
+            f"file ends at sample {start + got // (2 * channels)} while reading "
+            f"[{start}, {start + k}) (truncated?)",
+            path=path,
+        )
+    return out
 
 
 def probe_wav(
@@ -168,6 +239,17 @@ def iter_blocks(
     """
     if block_frames <= 0:
         raise ValueError(f"block_frames must be positive, got {block_frames}")
+    layout = _pcm16_layout(path) if dtype == "int16" else None
+    if layout is not None:
+        stop = layout[1] if stop is None else stop
+        _check_span(path, layout[1], start, stop)
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            for pos in range(start, stop, block_frames):
+                yield _pread_frames(path, layout, fd, pos, min(block_frames, stop - pos))
+        finally:
+            os.close(fd)
+        return
     info = _info(path)
     stop = info.frames if stop is None else stop
     _check_span(path, info.frames, start, stop)
@@ -200,6 +282,14 @@ def read_range(
     CorpusError
         Unreadable file or a range outside it.
     """
+    layout = _pcm16_layout(path) if dtype == "int16" else None
+    if layout is not None:
+        _check_span(path, layout[1], start, stop)
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            return _pread_frames(path, layout, fd, start, stop - start)
+        finally:
+            os.close(fd)
     info = _info(path)
     _check_span(path, info.frames, start, stop)
     try:

@@ -1,0 +1,207 @@
+"""Speed, memory and accuracy of the per-take sync jobs on a raw session (issue #8).
+
+Runs ``corpus-tools sync DV DAT`` for takes of a raw session (``<raw>/<pattern>/takes.tsv``,
+as ``benchmarks/full_session.py`` generates it), each in its own process as a workflow job
+runs it, for the working tree's ``corpus_tools`` and optionally for a git revision's
+(``--baseline REV``, exported with ``git archive`` into a temporary directory), and
+prints per take and source: wall time, CPU time (the job and the processes it waited
+for, e.g. ffmpeg), peak RSS (``ru_maxrss`` of the job; the parent stays small), and,
+when ``<raw>/truth/sync.tsv`` exists, the errors against the generator's truth at the
+take's start and end and of the drift, also in units of the job's own standard errors.
+With a baseline it also prints how far offset and drift moved between the two, in units
+of the baseline's standard errors.
+
+Run from the repository with the virtual environment active, on a quiet machine (the
+load average is printed before and after)::
+
+    python benchmarks/sync_speed.py --raw /tmp/fsb-full/raw --takes full_t2 --baseline HEAD
+    python benchmarks/sync_speed.py --raw /tmp/fsb-full/raw --repeat 3 --json /tmp/s.json
+
+Nothing is written next to the raw session: outputs go to a temporary directory.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _read_tsv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f, delimiter="\t"))
+
+
+def _export(rev: str, dest: Path) -> Path:
+    """``corpus_tools`` of git revision ``rev`` under ``dest`` (returns ``dest``)."""
+    archive = subprocess.run(
+        ["git", "-C", str(REPO), "archive", rev, "corpus_tools"],
+        capture_output=True,
+        check=True,
+    ).stdout
+    dest.mkdir(parents=True, exist_ok=True)
+    subprocess.run(["tar", "-x", "-C", str(dest)], input=archive, check=True)
+    return dest
+
+
+def _run_job(source: Path, dv: Path, dat: Path, take: str, out: Path) -> dict:
+    """One ``corpus-tools sync`` process; wall, CPU and peak RSS from ``wait4``."""
+    env = {**os.environ, "PYTHONPATH": str(source)}
+    cmd = [sys.executable, "-m", "corpus_tools.cli", "sync", str(dv), str(dat)]
+    cmd += ["--take", take, "--out", str(out / f"{take}.json")]
+    cmd += ["--figure", str(out / f"{take}.png")]
+    with tempfile.TemporaryFile() as err:
+        t0 = time.perf_counter()
+        proc = subprocess.Popen(
+            cmd, env=env, stdout=subprocess.DEVNULL, stderr=err, cwd=out
+        )
+        _, status, use = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t0
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode != 0:
+            err.seek(0)
+            msg = err.read().decode(errors="replace")
+            raise SystemExit(f"sync of {take} failed ({source}):\n{msg}")
+    res = json.loads((out / f"{take}.json").read_text())
+    return {
+        "wall_s": wall,
+        "cpu_s": use.ru_utime + use.ru_stime,
+        "peak_rss_mb": use.ru_maxrss / 1024,
+        "result": res,
+    }
+
+
+def _errors(res: dict, truth: dict[str, str] | None) -> dict[str, float]:
+    if truth is None:
+        return {}
+    dur = res["video_duration_s"]
+    t_off, t_drift = float(truth["offset_s"]), float(truth["drift_ppm"])
+    e0 = res["offset_s"] - t_off
+    e1 = (res["offset_s"] + (1 + res["drift_ppm"] * 1e-6) * dur) - (
+        t_off + (1 + t_drift * 1e-6) * dur
+    )
+    ed = res["drift_ppm"] - t_drift
+    return {
+        "err_start_ns": e0 * 1e9,
+        "err_end_ns": e1 * 1e9,
+        "err_drift_ppm": ed,
+        "err_start_se": e0 / res["offset_se_s"],
+        "err_drift_se": ed / res["drift_se_ppm"],
+    }
+
+
+def _med(xs: list[float]) -> float:
+    return statistics.median(xs)
+
+
+def _line(name: str, take: str, f: dict) -> str:
+    """One take's figures for one source."""
+    out = (
+        f"{name:>10} {take:>10}: wall {_med(f['wall_s']):5.2f} s CPU "
+        f"{_med(f['cpu_s']):5.2f} s peak RSS {f['peak_rss_mb']:5.0f} MB"
+    )
+    if "err_start_ns" in f:
+        out += (
+            f"  err start {f['err_start_ns']:+7.1f} ns ({f['err_start_se']:+.2f} se),"
+            f" end {f['err_end_ns']:+7.1f} ns, drift {f['err_drift_ppm']:+.5f} ppm"
+            f" ({f['err_drift_se']:+.2f} se)"
+        )
+    return out
+
+
+def _moved(take: str, b: dict, n: dict) -> str:
+    """How a take's figures and result changed from the baseline ``b`` to ``n``."""
+    d_off = n["offset_s"] - b["offset_s"]
+    d_drift = n["drift_ppm"] - b["drift_ppm"]
+    return (
+        f"{take:>10}: wall {_med(b['wall_s']):5.2f} -> {_med(n['wall_s']):5.2f} s, CPU "
+        f"{_med(b['cpu_s']):5.2f} -> {_med(n['cpu_s']):5.2f} s, peak RSS "
+        f"{b['peak_rss_mb']:.0f} -> {n['peak_rss_mb']:.0f} MB; offset moved "
+        f"{d_off * 1e9:+.1f} ns ({d_off / b['offset_se_s']:+.2f} se), drift "
+        f"{d_drift:+.6f} ppm ({d_drift / b['drift_se_ppm']:+.2f} se)"
+    )
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--raw", required=True, help="raw session (read only)")
+    p.add_argument("--pattern", default="full")
+    p.add_argument("--takes", help="comma list of takes (default: all in takes.tsv)")
+    p.add_argument("--baseline", help="git revision to compare with (e.g. HEAD)")
+    p.add_argument("--repeat", type=int, default=1, help="runs per take and source")
+    p.add_argument("--json", help="write all figures here")
+    args = p.parse_args()
+
+    raw = Path(args.raw)
+    rows = _read_tsv(raw / args.pattern / "takes.tsv")
+    if args.takes:
+        wanted = args.takes.split(",")
+        rows = [r for r in rows if r["take"] in wanted]
+        if len(rows) != len(wanted):
+            raise SystemExit(f"takes not in takes.tsv: {wanted}")
+    truth_path = raw / "truth" / "sync.tsv"
+    truth = (
+        {(t["pattern"], t["take"]): t for t in _read_tsv(truth_path)}
+        if truth_path.exists()
+        else {}
+    )
+    tmp = Path(tempfile.mkdtemp(prefix="sync-speed-"))
+    sources = {"worktree": REPO}
+    try:
+        if args.baseline:
+            sources[args.baseline] = _export(args.baseline, tmp / "baseline")
+        sources = {k[:12]: v for k, v in sources.items()}
+        print(f"load average before: {os.getloadavg()}", flush=True)
+        figures: dict[str, dict[str, dict]] = {name: {} for name in sources}
+        outs = {name: tmp / f"out-{i}" for i, name in enumerate(sources)}
+        for o in outs.values():
+            o.mkdir()
+        for r in rows:  # takes outer, sources inner: both see the same load
+            for name, src in sources.items():
+                dv, dat = raw / args.pattern / r["dv"], raw / args.pattern / r["dat"]
+                runs = [
+                    _run_job(src, dv, dat, r["take"], outs[name])
+                    for _ in range(args.repeat)
+                ]
+                res = runs[-1]["result"]
+                figures[name][r["take"]] = {
+                    "wall_s": [x["wall_s"] for x in runs],
+                    "cpu_s": [x["cpu_s"] for x in runs],
+                    "peak_rss_mb": max(x["peak_rss_mb"] for x in runs),
+                    "offset_s": res["offset_s"],
+                    "drift_ppm": res["drift_ppm"],
+                    "offset_se_s": res["offset_se_s"],
+                    "drift_se_ppm": res["drift_se_ppm"],
+                    "residual_rms_ms": res["residual_rms_ms"],
+                    "video_duration_s": res["video_duration_s"],
+                    **_errors(res, truth.get((args.pattern, r["take"]))),
+                }
+                print(_line(name, r["take"], figures[name][r["take"]]), flush=True)
+        print(f"load average after: {os.getloadavg()}")
+        if args.baseline:
+            base, new = figures[args.baseline[:12]], figures["worktree"]
+            print(f"\nworktree against {args.baseline} (medians):")
+            for take, b in base.items():
+                print(_moved(take, b, new[take]))
+            tot = {
+                k: sum(_med(f["wall_s"]) for f in v.values()) for k, v in figures.items()
+            }
+            print("summed wall: " + ", ".join(f"{k} {v:.1f} s" for k, v in tot.items()))
+        if args.json:
+            Path(args.json).write_text(json.dumps(figures, indent=2) + "\n")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
