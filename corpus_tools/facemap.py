@@ -391,9 +391,8 @@ class MarkerFrames:
         """Positions of ``names`` (n_frames, len(names), 3); NaN for a marker not here."""
         index = {n: i for i, n in enumerate(self.markers)}
         out = np.full((self.frames.size, len(names), 3), np.nan)
-        for j, n in enumerate(names):
-            if n in index:
-                out[:, j] = self.positions_mm[:, index[n]]
+        dst = [j for j, n in enumerate(names) if n in index]
+        out[:, dst] = self.positions_mm[:, [index[names[j]] for j in dst]]
         return out
 
 
@@ -440,7 +439,9 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
     frame = _to_numpy(table.column("frame")).astype(np.int64)
     time_s = _to_numpy(table.column("time_s")).astype(np.float64)
     codes, dictionary = _marker_codes(table.column("marker"), path)
-    xyz = np.column_stack([_to_numpy(table.column(c)).astype(np.float64) for c in "xyz"])
+    xyz = np.empty((table.num_rows, 3))
+    for k, c in enumerate("xyz"):
+        xyz[:, k] = _to_numpy(table.column(c))
     valid = _to_numpy(table.column("valid")).astype(bool)
     xyz[~valid] = np.nan
     grid = _regular_grid(frame, codes)

@@ -396,6 +396,27 @@ def test_map_motion_matches_a_per_vertex_loop(full):
             np.testing.assert_allclose(out[f, v], expected, rtol=1e-10, atol=1e-12)
 
 
+def test_map_motion_rounds_as_four_sparse_products(full):
+    """One product over (x, y, z, weight) sums in the same order as four separate
+    ones: the same floats, bit for bit (so the stored motion keeps its bytes)."""
+    rng = np.random.default_rng(4)
+    motion = rng.normal(0.0, 3.0, size=(40, len(full.markers), 3))
+    motion[rng.random(motion.shape[:2]) < 0.2] = np.nan
+    motion[0, 0, 1] = np.inf  # one bad coordinate: the marker carries no motion there
+    have = np.isfinite(motion).all(axis=2)
+    filled = np.where(have[:, :, None], motion, 0.0)
+    w = full.weights
+    den = (w @ have.T.astype(np.float64)).T
+    num = np.stack([(w @ filled[:, :, k].T).T for k in range(3)], axis=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        expected = num / den[:, :, None]
+    expected[den <= 1e-9] = np.nan
+    out = facemap.map_motion(full, motion)
+    assert out.flags["C_CONTIGUOUS"]
+    np.testing.assert_array_equal(out, expected)
+    assert (np.signbit(out) == np.signbit(expected)).all()
+
+
 # --------------------------------------------------------------------------- files
 
 
@@ -441,6 +462,137 @@ def test_placement_reader_refuses_bad_tables(tmp_path, mesh, layout):
     p.write_text("marker\tx_mm\ty_mm\tz_mm\nlip_uper_mid\t0\t-60\t47\n", encoding="utf-8")
     with pytest.raises(CorpusError, match=r"not in layout.*lip_uper_mid"):
         facemap.candidate_markers(layout, facemesh.read_placement(p), "full")
+
+
+def shuffled_markers(src, dst, seed, drop=()):
+    """The rows of a markers file in random order (several row groups), minus ``drop``."""
+    table = pq.read_table(src)
+    keep = np.setdiff1d(np.arange(table.num_rows), np.asarray(drop, dtype=np.int64))
+    order = np.random.default_rng(seed).permutation(keep)
+    table = table.take(pa.array(order))
+    pq.write_table(table, dst, row_group_size=max(1, table.num_rows // 3))
+
+
+def test_marker_reader_gives_the_same_arrays_for_any_row_order(tmp_path, layout):
+    """The normalize layout (frame-major grid) is read by reshaping; any other order
+    (here shuffled, in three row groups, with two rows missing) by the general path;
+    the positions, frames and times agree."""
+    names = layout.for_pattern("full").names
+    t, pos = synthetic_motion(layout, names, 30, seed=11, noise_mm=0.1)
+    valid = np.ones(pos.shape[:2], bool)
+    valid[5:9, 3] = False
+    grid = tmp_path / "grid.parquet"
+    write_markers(grid, "SPK-full-a01", layout, names, t, pos, valid)
+    a = facemap.read_marker_frames(grid)
+    assert a.markers == tuple(names) and a.frames.dtype == np.int32
+    assert a.positions_mm.shape == (30, len(names), 3)
+    np.testing.assert_array_equal(a.time_s, t)
+    expected = np.where(valid[:, :, None], pos.astype(np.float32), np.nan)
+    np.testing.assert_array_equal(a.positions_mm, expected)
+    n = len(names)
+    drop = [2 * n + 7, 20 * n]  # frame 2 marker 7, frame 20 marker 0
+    mixed = tmp_path / "mixed.parquet"
+    shuffled_markers(grid, mixed, seed=1, drop=drop)
+    b = facemap.read_marker_frames(mixed)
+    assert sorted(b.markers) == sorted(names)
+    np.testing.assert_array_equal(b.frames, a.frames)
+    np.testing.assert_array_equal(b.time_s, a.time_s)
+    got = b.select(names)
+    expected[2, 7] = np.nan
+    expected[20, 0] = np.nan
+    np.testing.assert_array_equal(got, expected)
+
+
+def test_marker_reader_refusals(tmp_path, layout):
+    names = layout.for_pattern("full").names[:5]
+    t, pos = synthetic_motion(layout, names, 4, seed=12)
+    good = tmp_path / "good.parquet"
+    write_markers(good, "SPK-full-a01", layout, names, t, pos)
+    table = pq.read_table(good)
+    # one frame's rows with two times, in the grid layout and shuffled
+    time_s = table.column("time_s").to_numpy().copy()
+    time_s[6] += 1e-6
+    clash = table.set_column(2, "time_s", pa.array(time_s))
+    pq.write_table(clash, tmp_path / "clash.parquet")
+    with pytest.raises(CorpusError, match=r"clash\.parquet: a frame has rows with diff"):
+        facemap.read_marker_frames(tmp_path / "clash.parquet")
+    shuffled_markers(tmp_path / "clash.parquet", tmp_path / "clash2.parquet", seed=2)
+    with pytest.raises(CorpusError, match="a frame has rows with different time_s"):
+        facemap.read_marker_frames(tmp_path / "clash2.parquet")
+    # a (frame, marker) pair twice
+    twice = pa.concat_tables([table, table.slice(7, 1)])
+    pq.write_table(twice, tmp_path / "twice.parquet")
+    with pytest.raises(CorpusError, match=r"marker '.+' appears twice in frame 1"):
+        facemap.read_marker_frames(tmp_path / "twice.parquet")
+    # two utterances in one file
+    other = table.set_column(0, "utterance_id", pa.array(["SPK-full-a02"] * table.num_rows))
+    pq.write_table(pa.concat_tables([table, other]), tmp_path / "two.parquet")
+    with pytest.raises(CorpusError, match="expected one utterance per markers file"):
+        facemap.read_marker_frames(tmp_path / "two.parquet")
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        pa.array(np.arange(-5, 20, dtype=np.int16)),
+        pa.array(np.arange(25, dtype=np.int32)),
+        pa.array(np.linspace(-1, 1, 25, dtype=np.float32)),
+        pa.array(np.r_[np.linspace(0, 1, 24), np.nan]),
+        pa.array(np.arange(25) % 3 == 0),
+        pa.array([1.5, None, 2.5], pa.float32()),
+        pa.array([True, None, False]),
+    ],
+    ids=["int16", "int32", "float32", "float64-nan", "bool", "float-null", "bool-null"],
+)
+def test_arrow_numpy_helpers_match_pyarrow(values):
+    """The buffer-level conversions (which spare the job pyarrow's pandas import) give
+    what ``to_numpy`` gives, also for slices (offsets) and chunked columns."""
+    for arr in (values, values.slice(1), pa.chunked_array([values.slice(0, 2), values])):
+        got = facemap._to_numpy(arr)
+        ref = arr.to_numpy(zero_copy_only=False)
+        if ref.dtype == object:
+            ref = ref.astype(bool)
+            got = got.astype(bool)
+        assert got.dtype == ref.dtype
+        np.testing.assert_array_equal(got, ref)
+    if values.null_count == 0 and not pa.types.is_boolean(values.type):
+        plain = values.to_numpy()
+        back = facemap._from_numpy(plain[::-1])
+        ref = pa.array(plain[::-1])
+        assert back.type == ref.type and back.null_count == ref.null_count == 0
+        np.testing.assert_array_equal(back.to_numpy(), ref.to_numpy())
+
+
+def test_vertex_table_equals_one_built_by_pa_array(tmp_path):
+    """Built from buffers, the table (and its Parquet bytes) is what ``pa.array`` of
+    each column gives, NaN included."""
+    rng = np.random.default_rng(13)
+    frames = np.arange(3, 9, dtype=np.int32)
+    time_s = frames * PERIOD_S
+    motion = np.round(rng.normal(size=(6, 7, 3)) / facemap.QUANTUM_MM) * facemap.QUANTUM_MM
+    motion[2, 3] = np.nan
+    got = facemap.vertex_motion_table("SPK-full-a01", frames, time_s, motion, {"k": 1})
+    flat = motion.reshape(-1, 3).astype(np.float32)
+    ref = pa.Table.from_arrays(
+        [
+            pa.array(["SPK-full-a01"] * 42, pa.string()),
+            pa.array(np.repeat(frames, 7)),
+            pa.array(np.repeat(time_s, 7)),
+            pa.array(np.tile(np.arange(7, dtype=np.int32), 6)),
+            *(pa.array(flat[:, k]) for k in range(3)),
+        ],
+        schema=facemap.FACE_SCHEMA.with_metadata({"corpus_tools.facemap": '{"k": 1}'}),
+    )
+    assert got.schema.equals(ref.schema, check_metadata=True)
+    for name in got.column_names:  # (Table.equals counts NaN as unequal)
+        a, b = got.column(name).combine_chunks(), ref.column(name).combine_chunks()
+        assert a.null_count == b.null_count == 0
+        np.testing.assert_array_equal(
+            a.to_numpy(zero_copy_only=False), b.to_numpy(zero_copy_only=False)
+        )
+    facemap.write_vertex_motion(got, tmp_path / "a.parquet")
+    facemap.write_vertex_motion(ref, tmp_path / "b.parquet")
+    assert (tmp_path / "a.parquet").read_bytes() == (tmp_path / "b.parquet").read_bytes()
 
 
 def test_rest_positions_formats(tmp_path):
@@ -643,6 +795,35 @@ def test_cli_with_a_user_mesh_and_placement(tmp_path, layout):
     assert np.isnan(d[:, a.unmapped]).all()
 
 
+def test_cli_worker_pool_writes_the_same_bytes(tmp_path, layout):
+    """``--jobs 2`` maps the utterances in two spawned workers: same files, same
+    summary (in the order of the inputs) as one process."""
+    names = layout.for_pattern("full").names
+    marker_dir = tmp_path / "markers"
+    marker_dir.mkdir()
+    paths = []
+    for i, n_frames in enumerate((70, 40, 55)):
+        t, pos = synthetic_motion(layout, names, n_frames, seed=20 + i, noise_mm=0.05)
+        paths.append(marker_dir / f"b0{i + 1}.parquet")
+        write_markers(paths[-1], f"SPK-full-b0{i + 1}", layout, names, t, pos)
+    outputs = {}
+    for jobs in (1, 2):
+        face, summary = tmp_path / f"face{jobs}", tmp_path / f"s{jobs}.json"
+        args = [
+            "facemap", "--mesh", str(OBJ), "--placement", str(PLACEMENT),
+            "--layout", str(LAYOUT), "--pattern", "full", "--face-dir", str(face),
+            "--summary", str(summary), "--jobs", str(jobs), *map(str, paths),
+        ]  # fmt: skip
+        assert main(args) == 0
+        outputs[jobs] = {p.name: p.read_bytes() for p in face.iterdir()}
+        outputs[jobs]["summary"] = summary.read_bytes()
+    assert len(outputs[1]) == 7
+    assert outputs[2] == outputs[1]
+    records = json.loads(outputs[2]["summary"])
+    assert [r["utterance_id"] for r in records] == ["SPK-full-b01", "SPK-full-b02",
+                                                    "SPK-full-b03"]  # fmt: skip
+
+
 def test_cli_refuses_bad_requests(tmp_path, capsys):
     base = ["facemap", "--mesh", str(OBJ), "--placement", str(PLACEMENT),
             "--layout", str(LAYOUT)]  # fmt: skip
@@ -655,3 +836,7 @@ def test_cli_refuses_bad_requests(tmp_path, capsys):
     assert main(args) == 2
     assert "missing.parquet: markers file not found" in capsys.readouterr().err
     assert not (tmp_path / "s.json").exists()
+    assert main([*args, "--jobs", "2"]) == 2  # a worker's refusal reaches the user too
+    assert "missing.parquet: markers file not found" in capsys.readouterr().err
+    assert main([*args[:-1], "--jobs", "0", args[-1]]) == 2
+    assert "--jobs must be at least 1" in capsys.readouterr().err

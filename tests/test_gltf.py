@@ -188,3 +188,75 @@ def test_refusals(tmp_path):
     )
     with pytest.raises(CorpusError, match="not a face clip"):
         gltf.load_glb_clip(other)
+
+
+def brute_force_rank(d, max_error_mm, cap):
+    """The smallest K whose rank-K PCA has max error <= bound (numpy SVD, K by K)."""
+    x = d.reshape(d.shape[0], -1)
+    xc = x - x.mean(axis=0)
+    u, s, vt = np.linalg.svd(xc, full_matrices=False)
+    errs = []
+    for k in range(1, cap + 1):
+        r = xc - (u[:, :k] * s[:k]) @ vt[:k]
+        errs.append(np.linalg.norm(r.reshape(d.shape), axis=2).max())
+    for k, e in enumerate(errs, start=1):
+        if e <= max_error_mm:
+            return k, errs
+    return cap, errs
+
+
+def spiky_clip(seed):
+    """Low-rank motion, small noise, and one vertex with a burst the first PCs miss:
+    its RMS error is far below the bound while its maximum is above it."""
+    _, d = low_rank_clip(180, 40, rank=3, seed=seed, noise_mm=0.005)
+    rng = np.random.default_rng(seed)
+    d[60:70, 7] += rng.normal(0.0, 1.5, size=(10, 3))
+    return d
+
+
+@pytest.mark.parametrize(
+    "d",
+    [
+        low_rank_clip(200, 60, rank=4, seed=1)[1],
+        low_rank_clip(150, 40, rank=3, seed=2, noise_mm=0.2)[1],
+        low_rank_clip(120, 30, rank=6, seed=8, noise_mm=0.01)[1],
+        spiky_clip(9),
+    ],
+    ids=["exact-rank", "noisy", "rank6-small-noise", "spike"],
+)
+def test_rank_choice_equals_a_search_over_every_k(d):
+    """The RMS lower bound only skips K that a K-by-K search would refuse too.
+
+    Bounds are put half-way between successive errors of the search (far from the
+    rounding differences between numpy's SVD and the Gram-matrix SVD), plus one below
+    every error (the cap) and one above every error (K = 1)."""
+    cap = 10
+    _, errs = brute_force_rank(d, np.inf, cap)
+    levels = np.unique(errs)
+    bounds = [levels[0] * 0.5, levels[-1] * 2.0]
+    bounds += list((levels[:-1] + levels[1:]) / 2)
+    for bound in bounds:
+        expected, _ = brute_force_rank(d, bound, cap)
+        clip = gltf.pca_morph_clip(d, max_error_mm=bound, max_components=cap)
+        assert clip.n_components == expected, bound
+        err = np.linalg.norm(clip.displacements_mm() - d, axis=2)
+        assert clip.max_mm == pytest.approx(err.max(), rel=1e-9, abs=1e-12)
+        if expected < cap:
+            # float32 storage of ~10 mm values adds about a micrometre to the bound
+            assert clip.max_mm <= bound + 1e-5
+
+
+def test_noise_above_the_bound_reaches_the_cap_with_optimal_error():
+    """Real markers: 0.2 mm noise, a 0.1 mm bound; every K fails, the cap is kept, and
+    its error is that of the optimal rank-K approximation (numpy's full SVD)."""
+    _, d = low_rank_clip(300, 80, rank=5, seed=10, noise_mm=0.2)
+    clip = gltf.pca_morph_clip(d, max_error_mm=0.1, max_components=16)
+    assert clip.n_components == 16
+    x = d.reshape(d.shape[0], -1)
+    xc = x - x.mean(axis=0)
+    u, s, vt = np.linalg.svd(xc, full_matrices=False)
+    best = np.linalg.norm((xc - (u[:, :16] * s[:16]) @ vt[:16]).reshape(d.shape), axis=2)
+    best_rms = np.sqrt((best**2).mean())
+    # the stored float32 targets/weights add well under a micrometre
+    assert clip.rms_mm == pytest.approx(best_rms, abs=1e-6)
+    assert clip.max_mm == pytest.approx(best.max(), abs=1e-5)

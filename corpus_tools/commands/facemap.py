@@ -19,6 +19,7 @@ Only the assignment figure of a pattern (no marker files)::
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import multiprocessing
 import os
@@ -110,6 +111,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     _single_blas_thread()
+    _retain_freed_memory()
     from corpus_tools import facemap, facemesh
     from corpus_tools.layout import read_layout
 
@@ -208,6 +210,27 @@ def _single_blas_thread() -> None:
         os.environ.setdefault(var, "1")
 
 
+def _retain_freed_memory() -> None:
+    """Let glibc keep freed heap memory for the next utterance instead of unmapping it.
+
+    Why: one utterance allocates and frees some 50 MB of 1-6 MB arrays; by default
+    glibc hands much of it back to the kernel, and the next utterance faults it in
+    again (and has it zeroed): on the take full_t2 (126 utterances) 1.2-1.5 s of
+    kernel time and ~420,000 page faults out of ~9 s, against 0.4 s and ~35,000 with
+    this; peak RSS about the same (the memory is reused, not added to). Allocations
+    below 64 MB come from the heap, and up to 256 MB of free heap is kept. No effect
+    (and no error) where the C library is not glibc.
+    """
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3  # <malloc.h>
+    mallopt(m_mmap_threshold, 64 << 20)
+    mallopt(m_trim_threshold, 256 << 20)
+
+
 @dataclass(frozen=True)
 class _Job:
     """What every utterance of the job shares (computed once, sent once to a worker)."""
@@ -264,6 +287,7 @@ _WORKER_JOB: _Job | None = None
 
 def _init_worker(job: _Job) -> None:
     global _WORKER_JOB
+    _retain_freed_memory()
     _WORKER_JOB = job
 
 
