@@ -17,8 +17,10 @@ frame (137 markers x 36000 frames: 7.5 s and 1.2 GB, against 1.0 s and 0.3 GB).
 Writing produces the bytes ezc3d 1.7.2 writes (the released corpus holds those), but with
 numpy (:mod:`corpus_tools.io.c3d_write`): ezc3d writes the header and parameters of a
 1-frame file once per label set, rate, subject and TIMECODE presence (a cached
-*template*), the per-file fields are patched and the frames encoded with numpy, about 20x
-faster than ezc3d and without its ~3 MB leak per write. A template is used only after the
+*template*), the per-file fields are patched and the frames encoded with numpy: 12x
+faster than ezc3d for 137-marker clips (3.5 against 39 ms; the disk's write alone takes
+1.5 ms), 8x for a whole 8.5-minute trial at a fifth of the memory, and without ezc3d's
+~3 MB leak per write. A template is used only after the
 numpy writer has reproduced a second ezc3d file byte for byte; otherwise (or with
 ``engine="ezc3d"`` in :func:`_write`) the file is written through ezc3d. Traps of ezc3d
 1.7.2 that this module hides (measured):
