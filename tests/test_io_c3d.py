@@ -673,9 +673,9 @@ def test_numpy_writer_equals_ezc3d_on_random_clips(tmp_path: Path) -> None:
         xyz = raw["data"]["points"][:3].transpose(2, 1, 0)
         np.testing.assert_array_equal(xyz[ok], trial.points[ok])
         assert raw["header"]["points"]["first_frame"] == case["first_frame"]
-        # (the reader takes TIMECODE:FIELD_NUMBERS as signed 16 bits: first frames past
-        # 32766 misplace the timecode on reading, a reader issue; the bytes are ezc3d's)
-        if case["start_tc_frame"] is not None and case["first_frame"] < 32766:
+        # the timecode reads back wherever the clip starts (TIMECODE:FIELD_NUMBERS is
+        # stored as 16 bits: first frames past 32766 wrap, the reader unwraps them)
+        if case["start_tc_frame"] is not None:
             assert (trial.start_tc_frame, trial.start_subframe) == (
                 case["start_tc_frame"],
                 case["start_subframe"],

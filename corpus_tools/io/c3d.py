@@ -385,7 +385,10 @@ def _read_timecode(src: _Source) -> tuple[int | None, int, int | None, bool | No
             path,
             f"TIMECODE:OFFSETS is {offset}: not a subframe index 0..{spf - 1}",
         )
-    lead = 0 if field is None else field - _first_field(src)
+    # FIELD_NUMBERS holds the low 16 bits of the 32-bit field number (ezc3d writes INT
+    # parameters as 16-bit words, read back signed): unwrap it next to the file's first
+    # field, which TRIAL gives in full (a lead of more than +-32767 frames is not real)
+    lead = 0 if field is None else (field - _first_field(src) + 32768) % 65536 - 32768
     q = offset - lead  # subframe of mocap index 0, counted from the start of tc0
     start_tc = tc0 + q // spf
     if start_tc < 0:
