@@ -25,6 +25,10 @@ tens of milliseconds at the far end of a long take. Here:
    different colour; the peak is interpolated to a fraction of a sample (parabola).
    A window is *confident* when its peak is ``min_window_psr`` times the highest
    correlation elsewhere within +-(search + 10 ms): silence, clicks and noise are not.
+   The first, wide pass (search +-10 ms or more around the coarse line) measures every
+   s-th window, about 64 spread over the take (all of them when that subset cannot
+   support a fit); the second measures all windows within +-max(1 ms, 6 RMS) of the
+   first pass's line.
 3. **Robust fit.** Theil-Sen on the confident windows, then iterated least squares on the
    windows within ``outlier_k`` robust standard deviations (MAD) of the line. The windows
    are then measured again around the fitted line with the fitted drift (pass 2) and fitted
@@ -36,10 +40,21 @@ tens of milliseconds at the far end of a long take. Here:
    above ``max_residual_ms``, an implausible drift, or a take that runs off the tape raise
    :class:`SyncRefusedError` naming the take and the tape: never a silent wrong answer.
 
-Memory. The video is streamed once: its envelope (4 kB per second) and the full-rate
+Cost. Everything the correlations use lies in the band (``band_hz``, at most 4.4 kHz
+with its taper), so the audio is decimated once, streaming, to a mid rate (12 kHz for
+48 kHz audio, :func:`_mid_rate`): the envelopes' filters run there, the video windows
+are kept there, and each DAT segment is resampled straight from 48 kHz onto the video
+clock at the mid rate. The band-limited cross-spectrum of a window is then evaluated on
+the full-rate lag grid at just the lags searched (a chirp transform over the band's
+bins, :func:`_zoom_irfft`), so the peak, its sub-sample parabola and the sidelobes are
+those of a full-rate correlation (the per-window lags differ from correlating full-rate
+windows by about 0.02 samples RMS, well inside their scatter). On an 8.5-minute take
+against a 45-minute tape this takes about 4 s of CPU, a third of it the tape's envelope.
+
+Memory. The video is streamed once: its envelope (4 kB per second) and the mid-rate
 windows are kept; when there would be more than ``max_windows`` windows the hop doubles
 and every other window is dropped, so any take keeps at most ``max_windows * window_s``
-seconds of full-rate audio (about 200 MB). The DAT is streamed once for its envelope and
+seconds of mid-rate audio (about 50 MB). The DAT is streamed once for its envelope and
 then only the windows are read. The coarse correlation against the whole tape works on
 the envelopes (a 70-minute tape is 4.2 M samples).
 

@@ -395,3 +395,41 @@ def test_refuses_audio_other_than_48k(tmp_path, take):
     assert dv.probe_dv(path).audio_rate_hz == 32000
     with pytest.raises(CorpusError, match="DV audio is 32000 Hz"):
         dv.read_dv_audio(path)
+
+
+def _ffmpeg_audio(path: Path, first: int, stop: int) -> np.ndarray:
+    """The reference: ffmpeg's DV demuxer on frames [first, stop)."""
+    cmd = dv._decode_cmd(str(path), first * dv.DV_FRAME_BYTES, stop * dv.DV_FRAME_BYTES)
+    out = subprocess.run(cmd, capture_output=True, check=True).stdout
+    return np.frombuffer(out, "<i2").reshape(-1, 2)
+
+
+def test_audio_decoder_equals_ffmpeg(tmp_path, take):
+    """The numpy unshuffle gives ffmpeg's samples, also for DV's error code 0x8000
+    (decoded as 0) planted in a few audio blocks."""
+    src, _ = take
+    for first, stop in ((0, N), (7, 19), (N - 1, N)):
+        np.testing.assert_array_equal(
+            dv._decode_range(str(src), first, stop), _ffmpeg_audio(src, first, stop)
+        )
+    data = np.fromfile(src, np.uint8).reshape(N, dv.DV_FRAME_BYTES)
+    for k, (seq, blk, byte) in enumerate([(0, 0, 8), (3, 4, 40), (9, 8, 60), (5, 2, 10)]):
+        at = seq * 12_000 + (6 + 16 * blk) * 80 + byte
+        data[2 * k + 1, at : at + 2] = (0x80, 0x00)
+    path = tmp_path / "errors.dv"
+    data.tofile(path)
+    ours = dv._decode_range(str(path), 0, N)
+    np.testing.assert_array_equal(ours, _ffmpeg_audio(path, 0, N))
+    assert (ours != dv._decode_range(str(src), 0, N)).any(axis=1).sum() == 4
+
+
+def test_refuses_audio_format_change_mid_file(tmp_path, take):
+    """A frame whose AAUX source pack says 12-bit (quantisation 1) is refused by name."""
+    data = np.fromfile(take[0], np.uint8).reshape(N, dv.DV_FRAME_BYTES)
+    at = (6 + 16 * 3) * 80 + 3 + 4  # byte 4 of the usual AAUX source pack
+    assert data[:, at - 4].tolist() == [0x50] * N
+    data[11, at] = (data[11, at] & 0xF8) | 1
+    path = tmp_path / "mixed.dv"
+    data.tofile(path)
+    with pytest.raises(CorpusError, match="frame 11 changes the audio format"):
+        dv.read_dv_audio(path)

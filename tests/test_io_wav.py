@@ -86,3 +86,44 @@ def test_truncated_file_is_refused(tmp_path):
         CorpusError, match=r"cut\.wav: truncated: the header announces 48000"
     ):
         probe_wav(path)
+
+
+def _riff_with_list_chunk(path, data: np.ndarray) -> None:
+    """A plain PCM16 RIFF file with a LIST chunk (odd size, padded) before its data."""
+    ch = data.shape[1]
+    fmt = (1).to_bytes(2, "little") + ch.to_bytes(2, "little")
+    fmt += (48000).to_bytes(4, "little") + (48000 * 2 * ch).to_bytes(4, "little")
+    fmt += (2 * ch).to_bytes(2, "little") + (16).to_bytes(2, "little")
+    info = b"INFOISFT\x05\x00\x00\x00test\x00"  # odd LIST size: one pad byte follows
+    body = b"WAVE" + b"fmt " + len(fmt).to_bytes(4, "little") + fmt
+    body += b"LIST" + len(info).to_bytes(4, "little") + info + b"\x00"
+    pcm = data.astype("<i2").tobytes()
+    body += b"data" + len(pcm).to_bytes(4, "little") + pcm
+    path.write_bytes(b"RIFF" + len(body).to_bytes(4, "little") + body)
+
+
+@pytest.mark.parametrize("kind", ["WAV", "WAVEX", "RF64", "LIST", "PCM_24"])
+def test_raw_int16_reads_equal_libsndfile(tmp_path, kind):
+    """int16 reads of plain PCM16 RIFF files go by pread, others through libsndfile:
+    the same samples either way, blocks and ranges, for every header layout here."""
+    from corpus_tools.io.wav import _pcm16_layout
+
+    path = tmp_path / f"{kind}.wav"
+    if kind == "LIST":
+        data = (np.arange(3 * 7001).reshape(7001, 3) % 4000 - 2000).astype(np.int16)
+        _riff_with_list_chunk(path, data)
+    elif kind == "PCM_24":
+        data = _write(path, n=7001, subtype="PCM_24")
+    else:
+        data = _write(path, n=7001, fmt=kind)
+    raw = _pcm16_layout(path)
+    assert (raw is not None) == (kind in ("WAV", "WAVEX", "LIST"))
+    with sf.SoundFile(path) as f:
+        ref = f.read(dtype="int16", always_2d=True)
+    if kind != "PCM_24":
+        np.testing.assert_array_equal(ref, data)
+    got = np.concatenate(list(iter_blocks(path, 1000, start=5, dtype="int16")))
+    np.testing.assert_array_equal(got, ref[5:])
+    np.testing.assert_array_equal(read_range(path, 123, 4567, dtype="int16"), ref[123:4567])
+    with pytest.raises(CorpusError, match="outside"):
+        read_range(path, 7000, 7002, dtype="int16")

@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from corpus_tools import cli
+from corpus_tools import cli, sync
 from corpus_tools.sample import acoustics
 from corpus_tools.sample.speech import synthesize_item
 from corpus_tools.sync import (
@@ -387,4 +387,160 @@ def test_hard_case_thirty_minutes_0db_reverb_100ppm(tmp_path):
     assert abs(e0) <= OFFSET_BOUND_S
     assert abs(e1) <= OFFSET_BOUND_S
     assert abs(ed) <= 0.5
+    assert abs(ed) <= 3 * r.drift_se_ppm
+
+
+# ------------------------------------------------------------- the fast paths' numerics
+
+
+def test_filter_designs_and_statistics_equal_scipys():
+    """The module does not import scipy.signal/stats (0.6 s a job); its own versions of
+    firwin, tukey, theilslopes and the t quantile give scipy's numbers (to 1e-12)."""
+    from scipy import signal, stats
+
+    cases = [
+        ((241, [200.0, 4000.0], 12000), {"pass_zero": False}, {"pass_zero": False}),
+        ((97, 80.0, 12000), {"kaiser_beta": 8.0}, {"window": ("kaiser", 8.0)}),
+        ((2001, 3.0, 1000), {"pass_zero": False}, {"pass_zero": False}),
+    ]
+    for (n, cut, fs), ours_kw, scipy_kw in cases:
+        ours = sync._firwin(n, cut, fs, **ours_kw)
+        ref = signal.firwin(n, cut, fs=fs, **scipy_kw)
+        assert np.abs(ours - ref).max() <= 1e-12 * np.abs(ref).max()
+    for n in (11, 24000, 96000):
+        assert np.abs(sync._tukey(n, 0.1) - signal.windows.tukey(n, 0.1)).max() <= 1e-12
+    rng = np.random.default_rng(4)
+    t = np.sort(rng.uniform(0, 500, 200))
+    y = 4e-5 * t + 1e-6 * rng.standard_normal(200)
+    slope, icpt = sync._theil_sen(y, t)
+    ref = stats.theilslopes(y, t)
+    assert abs(slope - ref[0]) <= 1e-12 * abs(ref[0])
+    assert abs(icpt - ref[1]) <= 1e-15 + 1e-12 * abs(ref[1])
+    for dof in (1, 6, 507):
+        ref = stats.t.ppf(0.99865, dof) / stats.norm.ppf(0.99865)
+        assert abs(sync._small_sample_factor(dof) - ref) <= 1e-12 * ref
+
+
+def test_overlap_save_equals_direct_convolution():
+    rng = np.random.default_rng(2)
+    for n_taps, n in ((97, 5000), (241, 40000), (2001, 30011), (241, 241), (97, 100)):
+        u = rng.standard_normal(n).astype(np.float32)
+        h = rng.standard_normal(n_taps).astype(np.float32)
+        got = sync._conv_valid(u, h)
+        ref = np.convolve(u.astype(np.float64), h.astype(np.float64), "valid")
+        assert got.shape == ref.shape
+        # float32 FFTs: error relative to the output's scale
+        assert np.abs(got - ref).max() <= 2e-5 * np.abs(ref).max()
+
+
+def test_zoom_transform_equals_the_full_inverse_fft():
+    """The lags the windows need, from the band's bins alone (Bluestein), to 1e-12."""
+    from scipy import fft as sfft
+
+    n_fft = 97200
+    band = sync._band_bins(n_fft, 48000, (200.0, 4000.0))
+    rng = np.random.default_rng(3)
+    g = np.zeros(n_fft // 2 + 1, complex)
+    k = band.stop - band.start
+    g[band] = rng.standard_normal(k) + 1j * rng.standard_normal(k)
+    ref = sfft.irfft(g, n_fft)
+    for n_lags in (3, 1201, 5091, 30000):  # the last one takes the full-transform path
+        got = sync._zoom_irfft(g[band], band, n_fft, n_lags)
+        assert got.shape == (n_lags,)
+        assert np.abs(got - ref[:n_lags]).max() <= 1e-12 * np.abs(ref).max()
+
+
+def test_resampled_dat_segment_lies_on_the_tape():
+    """seg[m] is the tape at start + m * factor * ratio: checked on a band-limited tone
+    mix sampled analytically, for the window pass (drift, mid rate) and the coarse check
+    (mid rate only); SNR of the resampled segment against the truth >= 80 dB."""
+    rng = np.random.default_rng(6)
+    freqs = rng.uniform(150.0, 4000.0, 12)
+    phases = rng.uniform(0, 2 * np.pi, 12)
+
+    def tone(pos):  # the tape at (fractional) DAT sample pos
+        return np.sin(
+            2 * np.pi * freqs[:, None] * pos[None, :] / RATE + phases[:, None]
+        ).sum(0)
+
+    tape = ArrayAudio(0.05 * tone(np.arange(20 * RATE, dtype=float)).astype(np.float32))
+    for ratio, factor in ((1.0 + 43e-6, 4), (1.0, 4), (1.0 - 80e-6, 1), (1.0, 1)):
+        j0, j1 = 5 * RATE + 17, 7 * RATE + 1234
+        seg, start = sync._dat_segment(tape, j0, j1, ratio, factor, RATE, 0)
+        assert j0 <= start < j0 + factor * ratio
+        pos = start + np.arange(seg.shape[0]) * factor * ratio
+        assert pos[-1] < j1 <= pos[-1] + factor * ratio + 1e-9
+        truth = 0.05 * tone(pos)
+        snr = 10 * np.log10(np.sum(truth**2) / np.sum((seg - truth) ** 2))
+        assert snr >= 80.0, (ratio, factor, snr)
+
+
+def test_envelope_at_the_mid_rate_equals_the_full_rate_one():
+    """Decimating to 12 kHz before the envelope's filters changes it by < 0.1 % RMS and
+    shifts it by no sample (1 ms) against the envelope computed at 48 kHz."""
+    source = make_source(40.0, seed=21)
+    cam = camera_take(source, 3.0, 30.0, 1, snr_db=20.0)
+
+    def envelope(mid):
+        env = sync._Envelope(RATE, SyncParams())
+        assert (env.down is None) == (not mid)
+        for a in range(0, cam.shape[0], 50_000):
+            env.feed(cam[a : a + 50_000])
+        return env.finish()[0].astype(np.float64)
+
+    fast = envelope(True)
+    orig = sync._mid_rate
+    try:
+        sync._mid_rate = lambda rate_hz, params: rate_hz
+        full = envelope(False)
+    finally:
+        sync._mid_rate = orig
+    assert fast.shape == full.shape
+    assert np.sqrt(np.mean((fast - full) ** 2)) <= 1e-3 * np.sqrt(np.mean(full**2))
+    c = np.correlate(fast[50:-50], full[45:-45], "valid")
+    assert int(np.argmax(c)) == 5  # no delay
+
+
+def test_mid_rate_windows_measure_what_full_rate_windows_do(session, monkeypatch):
+    """Windows kept at 12 kHz (the default) against windows kept at 48 kHz: both within
+    the bounds of the truth, and the two fits within one standard error of each other."""
+    source, dat, truth = session
+    cam = camera_take(source, 12.34567, 60.0, 7, snr_db=20.0)
+    mid = estimate_sync(cam, dat, RATE)
+    monkeypatch.setattr(sync, "_window_factor", lambda rate_hz, params: 1)
+    full = estimate_sync(cam, dat, RATE)
+    for r in (mid, full):
+        e0, e1, ed = errors(r, 12.34567, duration_s=60.0, **truth)
+        assert max(abs(e0), abs(e1)) <= OFFSET_BOUND_S
+        assert abs(ed) <= 3 * r.drift_se_ppm
+    assert abs(mid.offset_s - full.offset_s) <= full.offset_se_s
+    assert abs(mid.drift_ppm - full.drift_ppm) <= full.drift_se_ppm
+    lags_mid, lags_full = np.array(mid.window_lags_s), np.array(full.window_lags_s)
+    assert np.sqrt(np.nanmean((lags_mid - lags_full) ** 2)) * RATE <= 0.05  # samples
+
+
+def test_wide_pass_falls_back_to_all_windows(monkeypatch):
+    """A 140 s take with speech in its first 30 s only: the wide pass's subset (every
+    3rd window) has too few confident windows for min_windows=12, so the pass measures
+    all of them, as for a short take, and the take is synced within the bounds."""
+    source = make_source(160.0, seed=5, speech_until_s=40.0)
+    truth = {"start_s": 0.0, "drift_ppm": 20.0}
+    dat = acoustics.render_dat(
+        source, RATE, np.random.default_rng(1), duration_s=160.0, **truth
+    )
+    cam = camera_take(source, 10.0, 140.0, 2, snr_db=20.0)
+    measured = []
+    orig = sync._measure_windows
+
+    def spy(video, source, rate_hz, model, keys, *args):
+        measured.append(len(keys))
+        return orig(video, source, rate_hz, model, keys, *args)
+
+    monkeypatch.setattr(sync, "_measure_windows", spy)
+    r = estimate_sync(cam, dat, RATE, params=SyncParams(min_windows=12))
+    n = len(r.window_times_s)
+    assert measured == [len(range(0, n, -(-n // sync._PASS1_WINDOWS))), n, n]
+    assert r.windows_used >= 12
+    e0, e1, ed = errors(r, 10.0, duration_s=140.0, **truth)
+    assert max(abs(e0), abs(e1)) <= OFFSET_BOUND_S
     assert abs(ed) <= 3 * r.drift_se_ppm
