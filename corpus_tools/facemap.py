@@ -390,9 +390,12 @@ class MarkerFrames:
     def select(self, names: Sequence[str]) -> np.ndarray:
         """Positions of ``names`` (n_frames, len(names), 3); NaN for a marker not here."""
         index = {n: i for i, n in enumerate(self.markers)}
-        out = np.full((self.frames.size, len(names), 3), np.nan)
         dst = [j for j, n in enumerate(names) if n in index]
-        out[:, dst] = self.positions_mm[:, [index[names[j]] for j in dst]]
+        src = [index[names[j]] for j in dst]
+        if len(dst) == len(names):  # the usual case: every marker asked for is here
+            return np.take(self.positions_mm, src, axis=1)
+        out = np.full((self.frames.size, len(names), 3), np.nan)
+        out[:, dst] = self.positions_mm[:, src]
         return out
 
 

@@ -824,7 +824,7 @@ def test_cli_worker_pool_writes_the_same_bytes(tmp_path, layout):
                                                     "SPK-full-b03"]  # fmt: skip
 
 
-def test_cli_refuses_bad_requests(tmp_path, capsys):
+def test_cli_refuses_bad_requests(tmp_path, capsys, layout):
     base = ["facemap", "--mesh", str(OBJ), "--placement", str(PLACEMENT),
             "--layout", str(LAYOUT)]  # fmt: skip
     assert main([*base, "--pattern", "forehead", "--figure", str(tmp_path / "f.png")]) == 2
@@ -836,7 +836,13 @@ def test_cli_refuses_bad_requests(tmp_path, capsys):
     assert main(args) == 2
     assert "missing.parquet: markers file not found" in capsys.readouterr().err
     assert not (tmp_path / "s.json").exists()
-    assert main([*args, "--jobs", "2"]) == 2  # a worker's refusal reaches the user too
+    # with workers: a refusal in one reaches the user the same way
+    names = layout.for_pattern("full").names
+    t, pos = synthetic_motion(layout, names, 20, seed=30)
+    write_markers(tmp_path / "a01.parquet", "SPK-full-a01", layout, names, t, pos)
+    pooled = [*args[:-1], "--jobs", "2", str(tmp_path / "a01.parquet"), args[-1]]
+    assert main(pooled) == 2
     assert "missing.parquet: markers file not found" in capsys.readouterr().err
+    assert not (tmp_path / "s.json").exists()
     assert main([*args[:-1], "--jobs", "0", args[-1]]) == 2
     assert "--jobs must be at least 1" in capsys.readouterr().err
