@@ -158,11 +158,11 @@ def _choose_rank(
     tested against a lower bound that costs (K × K) work: the maximum over (frame,
     vertex) of the Euclidean error is at least its RMS, and the residual's energy
     ``‖xc - A_K V_K‖²`` follows from ``‖xc‖²``, ``diag(Aᵀ xc Vᵀ)`` and the Gram
-    matrices of A = U·S and V, all computed once. A K whose RMS exceeds the bound
-    by more than the rounding of that sum (a relative margin of 1e-6, far above it)
-    is refused without looking at the data; from the first K the bound cannot refuse,
-    the residual is formed and its maximum checked exactly as before, so the K chosen
-    is the same as a K-by-K search.
+    matrices of A = U·S and V, all computed once. A K is refused without looking at
+    the data only if that RMS, less a worst-case bound on the rounding of the sum,
+    still exceeds the bound by a relative 1e-6; from the first K the bound cannot
+    refuse, the residual is formed and its maximum checked exactly as before, so the
+    K chosen is the same as a K-by-K search.
 
     Parameters
     ----------
@@ -181,9 +181,13 @@ def _choose_rank(
     h = (a.T @ a) * (vt @ vt.T)
     lower = np.tril(h, -1)
     grow = np.diag(h) + 2.0 * lower.sum(axis=1)  # what row/column K adds to Σ H
-    energy = float(np.einsum("ij,ij->", xc, xc)) - 2.0 * np.cumsum(d) + np.cumsum(grow)
-    rms = np.sqrt(np.maximum(energy, 0.0) / max(n_frames * n_vertices, 1))
-    refused = rms > max_error_mm * (1.0 + 1e-6)
+    total = float(np.einsum("ij,ij->", xc, xc))
+    energy = total - 2.0 * np.cumsum(d) + np.cumsum(grow)
+    # the sum cancels: its rounding error is below n·eps·‖xc‖² (n = entries summed),
+    # which matters only for residuals at rounding level (an exactly low-rank clip)
+    slack = 8.0 * xc.size * np.finfo(np.float64).eps * total
+    rms_low = np.sqrt(np.maximum(energy - slack, 0.0) / max(n_frames * n_vertices, 1))
+    refused = rms_low > max_error_mm * (1.0 + 1e-6)
     first = int(np.argmin(refused)) if not refused.all() else cap
     if first == cap:
         return cap

@@ -191,14 +191,18 @@ def test_refusals(tmp_path):
 
 
 def brute_force_rank(d, max_error_mm, cap):
-    """The smallest K whose rank-K PCA has max error <= bound (numpy SVD, K by K)."""
+    """The smallest K whose rank-K PCA has max error <= bound, searched K by K.
+
+    The search the module did before it had a lower bound: the same singular triplets,
+    the residual formed for every K, so the chosen K must agree exactly."""
     x = d.reshape(d.shape[0], -1)
     xc = x - x.mean(axis=0)
-    u, s, vt = np.linalg.svd(xc, full_matrices=False)
+    u, s, vt = gltf._leading_svd(xc, cap)
+    residual = xc.copy()
     errs = []
-    for k in range(1, cap + 1):
-        r = xc - (u[:, :k] * s[:k]) @ vt[:k]
-        errs.append(np.linalg.norm(r.reshape(d.shape), axis=2).max())
+    for k in range(cap):
+        residual -= np.outer(u[:, k] * s[k], vt[k])
+        errs.append(np.sqrt((residual.reshape(d.shape) ** 2).sum(axis=2)).max())
     for k, e in enumerate(errs, start=1):
         if e <= max_error_mm:
             return k, errs
@@ -214,6 +218,19 @@ def spiky_clip(seed):
     return d
 
 
+def uniform_residual_clip(seed):
+    """Three smooth modes plus a smaller square-wave mode that moves every vertex by
+    the same distance: after three components the error is the same everywhere, so
+    its maximum equals its RMS (the lower bound is tight)."""
+    t, d = low_rank_clip(160, 30, rank=3, seed=seed)
+    rng = np.random.default_rng(seed)
+    direction = rng.normal(size=(30, 3))
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    square = np.where(np.sin(2 * np.pi * 7.0 * t) >= 0, 1.0, -1.0)
+    square -= square.mean()
+    return d + 0.05 * square[:, None, None] * direction[None]
+
+
 @pytest.mark.parametrize(
     "d",
     [
@@ -221,20 +238,21 @@ def spiky_clip(seed):
         low_rank_clip(150, 40, rank=3, seed=2, noise_mm=0.2)[1],
         low_rank_clip(120, 30, rank=6, seed=8, noise_mm=0.01)[1],
         spiky_clip(9),
+        uniform_residual_clip(11),
     ],
-    ids=["exact-rank", "noisy", "rank6-small-noise", "spike"],
+    ids=["exact-rank", "noisy", "rank6-small-noise", "spike", "uniform-residual"],
 )
 def test_rank_choice_equals_a_search_over_every_k(d):
     """The RMS lower bound only skips K that a K-by-K search would refuse too.
 
-    Bounds are put half-way between successive errors of the search (far from the
-    rounding differences between numpy's SVD and the Gram-matrix SVD), plus one below
-    every error (the cap) and one above every error (K = 1)."""
+    Bounds are put half-way between successive errors of the search and just above
+    each (the errors of an exactly low-rank clip beyond its rank are rounding noise,
+    and get bounds too), plus one below and one above every error."""
     cap = 10
     _, errs = brute_force_rank(d, np.inf, cap)
     levels = np.unique(errs)
-    bounds = [levels[0] * 0.5, levels[-1] * 2.0]
-    bounds += list((levels[:-1] + levels[1:]) / 2)
+    bounds = [levels[0] * 0.5, levels[-1] * 2.0, *((levels[:-1] + levels[1:]) / 2)]
+    bounds += list(levels * (1 + 1e-3))
     for bound in bounds:
         expected, _ = brute_force_rank(d, bound, cap)
         clip = gltf.pca_morph_clip(d, max_error_mm=bound, max_components=cap)
