@@ -220,15 +220,28 @@ def spiky_clip(seed):
 
 def uniform_residual_clip(seed):
     """Three smooth modes plus a smaller square-wave mode that moves every vertex by
-    the same distance: after three components the error is the same everywhere, so
-    its maximum equals its RMS (the lower bound is tight)."""
-    t, d = low_rank_clip(160, 30, rank=3, seed=seed)
+    0.05 mm, orthogonal to the smooth modes in time and in space: after three
+    components the error is 0.05 mm everywhere, its maximum equals its RMS (the lower
+    bound is tight)."""
     rng = np.random.default_rng(seed)
-    direction = rng.normal(size=(30, 3))
+    n_frames, n_vertices = 160, 30
+    t = np.arange(n_frames) * PERIOD_S
+    square = np.where((np.arange(n_frames) // 16) % 2 == 0, 1.0, -1.0)  # mean 0
+    basis = [np.ones(n_frames) / np.sqrt(n_frames), square / np.sqrt(n_frames)]
+    drive = []
+    for k in range(3):
+        w = np.sin(2 * np.pi * (1 + k) * t + rng.uniform(0, 6))
+        for b in basis:
+            w = w - (w @ b) * b
+        basis.append(w / np.linalg.norm(w))
+        drive.append(w)
+    direction = rng.normal(size=(n_vertices, 3))
     direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    square = np.where(np.sin(2 * np.pi * 7.0 * t) >= 0, 1.0, -1.0)
-    square -= square.mean()
-    return d + 0.05 * square[:, None, None] * direction[None]
+    c = (0.05 * direction).ravel()
+    modes = rng.normal(0.0, 2.0, size=(3, n_vertices * 3))
+    modes -= np.outer(modes @ c, c) / (c @ c)
+    x = np.array(drive).T @ modes + np.outer(square, c)
+    return (x + rng.normal(0.0, 0.5, n_vertices * 3)).reshape(n_frames, n_vertices, 3)
 
 
 @pytest.mark.parametrize(
