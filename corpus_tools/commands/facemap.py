@@ -11,6 +11,15 @@ Map the utterances of one take and write ``face/<item>.parquet`` + ``face/<item>
         --face-dir data/F01/full/face --summary records/t01.facemap.json \\
         data/F01/full/markers/a01.parquet data/F01/full/markers/a02.parquet
 
+The same with two worker processes (same outputs, byte for byte; about half the wall
+time when two cores are free, the same CPU time)::
+
+    corpus-tools facemap … --jobs 2 data/F01/full/markers/*.parquet
+
+The job uses one BLAS thread unless ``OPENBLAS_NUM_THREADS`` (or ``OMP_NUM_THREADS``)
+says otherwise: the ``.glb`` bytes depend on the BLAS thread count, and one thread is
+what Snakemake gives a ``threads: 1`` job.
+
 Only the assignment figure of a pattern (no marker files)::
 
     corpus-tools facemap --mesh … --placement … --layout … --pattern half --figure half.png
