@@ -8,8 +8,9 @@ every frame's timecode and the recording date, see DESIGN.md).
 
 Timecode is read from every frame's subcode pack (0x13) by :mod:`corpus_tools.io.dv_dif`,
 never from ffmpeg, which only reports the first frame's. Audio is unshuffled from the DIF
-audio blocks by :func:`corpus_tools.io.dv_dif.decode_audio` too (the same samples as
-ffmpeg's DV demuxer, about 5x cheaper: a sync job decodes a whole take's track).
+audio blocks by :func:`corpus_tools.io.dv_dif.decode_audio` too: the same samples as
+ffmpeg's DV demuxer, in-process and about half the CPU (an 8.5-minute take's track in
+0.35-0.45 s from the page cache, against 0.8-1.1 s through ffmpeg and a pipe).
 
 Audio clock. NTSC DV audio at 48 kHz is locked to the picture: frames carry 1600, 1602,
 1602, 1602, 1602 samples (8008 per 5 frames, 1601.6 per frame on average). ffmpeg's DV
