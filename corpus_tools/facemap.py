@@ -429,16 +429,19 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
     missing = [c for c in _MARKER_COLUMNS if c not in schema.names]
     if missing:
         raise CorpusError(f"markers table lacks column(s) {', '.join(missing)}", path=path)
-    table = parquet.read(columns=list(_MARKER_COLUMNS), use_threads=False)
+    utterance_id = _constant_string_column(parquet, "utterance_id")
+    columns = [c for c in _MARKER_COLUMNS if c != "utterance_id" or utterance_id is None]
+    table = parquet.read(columns=columns, use_threads=False)
     if table.num_rows == 0:
         raise CorpusError("markers table has no rows", path=path)
-    utt = table.column("utterance_id").combine_chunks()
-    uniq = pc.unique(utt).to_pylist()
-    if len(uniq) != 1:
-        raise CorpusError(
-            f"expected one utterance per markers file, found {len(uniq)}: {uniq[:3]}",
-            path=path,
-        )
+    if utterance_id is None:
+        uniq = pc.unique(table.column("utterance_id").combine_chunks()).to_pylist()
+        if len(uniq) != 1:
+            raise CorpusError(
+                f"expected one utterance per markers file, found {len(uniq)}: {uniq[:3]}",
+                path=path,
+            )
+        utterance_id = str(uniq[0])
     frame = _to_numpy(table.column("frame")).astype(np.int64)
     time_s = _to_numpy(table.column("time_s")).astype(np.float64)
     codes, dictionary = _marker_codes(table.column("marker"), path)
@@ -459,7 +462,7 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
         pos = xyz.reshape(n_frames, order.size, 3)
         frames = frame[:: order.size]
         return MarkerFrames(
-            str(uniq[0]), frames.astype(np.int32), per_frame, tuple(names), pos
+            utterance_id, frames.astype(np.int32), per_frame, tuple(names), pos
         )
     # markers in order of first appearance (the file's layout order)
     used, first = np.unique(codes, return_index=True)
@@ -483,7 +486,45 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
         )
     pos = np.full((frames.size, len(names), 3), np.nan)
     pos[fcode, mcode] = xyz
-    return MarkerFrames(str(uniq[0]), frames.astype(np.int32), times, tuple(names), pos)
+    return MarkerFrames(utterance_id, frames.astype(np.int32), times, tuple(names), pos)
+
+
+_EXACT_STATISTICS_BYTES = 64
+"""String statistics shorter than this are exact: writers that truncate min/max
+(parquet-mr, arrow-rs) keep at least 64 bytes; Arrow C++ drops, never truncates."""
+
+
+def _constant_string_column(parquet: pq.ParquetFile, name: str) -> str | None:
+    """The one value of a string column, if the file's statistics prove there is one.
+
+    Why: the markers file holds its utterance id once per row (~60k times, stored
+    plain); decoding it is half the cost of reading the file, while every row group's
+    statistics already say ``min == max``, no nulls. None when they do not say so
+    (missing statistics, several values, nulls, a long value): then read the column.
+    """
+    meta = parquet.metadata
+    paths = [meta.schema.column(i).path for i in range(meta.num_columns)]
+    if name not in paths or meta.num_row_groups == 0:
+        return None
+    index = paths.index(name)
+    value = None
+    for g in range(meta.num_row_groups):
+        group = meta.row_group(g)
+        stats = group.column(index).statistics
+        if (
+            stats is None
+            or not stats.has_min_max
+            or not stats.has_null_count
+            or stats.null_count != 0
+            or stats.num_values != group.num_rows
+            or not isinstance(stats.min, str)
+            or stats.min != stats.max
+            or len(stats.min.encode("utf-8")) >= _EXACT_STATISTICS_BYTES
+            or (value is not None and stats.min != value)
+        ):
+            return None
+        value = stats.min
+    return value
 
 
 def _marker_codes(column: pa.ChunkedArray, path: Path) -> tuple[np.ndarray, list]:

@@ -489,6 +489,12 @@ def test_marker_reader_gives_the_same_arrays_for_any_row_order(tmp_path, layout)
     np.testing.assert_array_equal(a.time_s, t)
     expected = np.where(valid[:, :, None], pos.astype(np.float32), np.nan)
     np.testing.assert_array_equal(a.positions_mm, expected)
+    # the utterance id comes from the column statistics; without them, from the rows
+    bare = tmp_path / "bare.parquet"
+    pq.write_table(pq.read_table(grid), bare, write_statistics=False)
+    c = facemap.read_marker_frames(bare)
+    assert c.utterance_id == a.utterance_id == "SPK-full-a01"
+    np.testing.assert_array_equal(c.positions_mm, a.positions_mm)
     n = len(names)
     drop = [2 * n + 7, 20 * n]  # frame 2 marker 7, frame 20 marker 0
     mixed = tmp_path / "mixed.parquet"
@@ -526,9 +532,14 @@ def test_marker_reader_refusals(tmp_path, layout):
         facemap.read_marker_frames(tmp_path / "twice.parquet")
     # two utterances in one file
     other = table.set_column(0, "utterance_id", pa.array(["SPK-full-a02"] * table.num_rows))
-    pq.write_table(pa.concat_tables([table, other]), tmp_path / "two.parquet")
-    with pytest.raises(CorpusError, match="expected one utterance per markers file"):
-        facemap.read_marker_frames(tmp_path / "two.parquet")
+    for groups in (None, table.num_rows):  # mixed in one row group; one per group
+        pq.write_table(
+            pa.concat_tables([table, other]),
+            tmp_path / "two.parquet",
+            row_group_size=groups,
+        )
+        with pytest.raises(CorpusError, match="expected one utterance per markers file"):
+            facemap.read_marker_frames(tmp_path / "two.parquet")
 
 
 @pytest.mark.parametrize(
