@@ -346,12 +346,13 @@ def map_motion(assignment: Assignment, motion_mm: np.ndarray) -> np.ndarray:
     rhs[:, 3, :] = have.T
     w = assignment.weights
     acc = (w @ rhs.reshape(n_markers, 4 * n_frames)).reshape(w.shape[0], 4, n_frames)
-    den = acc[:, 3, :].T  # (F, V)
-    out = np.empty((n_frames, w.shape[0], 3))
+    n_vertices = w.shape[0]
     with np.errstate(invalid="ignore", divide="ignore"):
-        np.divide(acc[:, :3, :].transpose(2, 0, 1), den[:, :, None], out=out)
-    out[den <= _EPS] = np.nan
-    return out
+        ratio = acc[:, :3, :] / acc[:, 3:, :]  # (V, 3, F)
+    ratio[np.broadcast_to(acc[:, 3:, :] <= _EPS, ratio.shape)] = np.nan
+    # one 2-D transposed copy into (F, V, 3): cheaper than dividing through a 3-D view
+    flat = np.ascontiguousarray(ratio.reshape(n_vertices * 3, n_frames).T)
+    return flat.reshape(n_frames, n_vertices, 3)
 
 
 def _finite_xyz(a: np.ndarray) -> np.ndarray:

@@ -128,20 +128,22 @@ def pca_morph_clip(
     targets_m = (targets_mm / MM_PER_M).reshape(k + 1, n_vertices, 3).astype(np.float32)
     w = np.clip((a - lo) / width, 0.0, 1.0)
     weights = np.concatenate([np.ones((n_frames, 1)), w], axis=1).astype(np.float32)
-    err = _euclidean_mm(reconstruct_mm(targets_m, weights) - d)
+    shown = reconstruct_mm(targets_m, weights)
+    err = _euclidean_mm(np.subtract(shown, d, out=shown), overwrite=True)
     names = ("offset", *(f"pc{i + 1:02d}" for i in range(k)))
     return MorphClip(
         targets_m, weights, names, k, float(np.sqrt((err**2).mean())), float(err.max())
     )
 
 
-def _euclidean_mm(diff: np.ndarray) -> np.ndarray:
+def _euclidean_mm(diff: np.ndarray, *, overwrite: bool = False) -> np.ndarray:
     """Per-(frame, vertex) length of ``diff`` (F, V, 3) → (F, V).
 
     ``sqrt(x² + y² + z²)`` summed left to right, bit for bit what ``(d**2).sum(axis=2)``
-    gives, without numpy's slow reduction over an axis of length 3.
+    gives, without numpy's slow reduction over an axis of length 3. ``overwrite``:
+    square ``diff`` in place (a temporary the caller does not need) instead of a copy.
     """
-    sq = diff * diff
+    sq = np.multiply(diff, diff, out=diff if overwrite else None)
     out = sq[:, :, 0] + sq[:, :, 1]
     out += sq[:, :, 2]
     return np.sqrt(out, out=out)
