@@ -290,13 +290,11 @@ class AudioSource(Protocol):
         ...
 
     def iter_blocks(self, block_frames: int) -> Iterator[np.ndarray]:
-        """All frames as ``(k, channels)`` blocks, in order: floats, or int16 (full
-        scale 32768)."""
+        """All frames as ``(k, channels)`` blocks in order: float, or int16 (2**15 = 1)."""
         ...
 
     def read(self, start: int, stop: int) -> np.ndarray:
-        """Frames ``[start, stop)`` (inside the source) as ``(k, channels)`` floats or
-        int16."""
+        """Frames ``[start, stop)`` (inside the source): ``(k, channels)``, as above."""
         ...
 
 
