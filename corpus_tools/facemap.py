@@ -77,7 +77,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import scipy.sparse as sp
 
@@ -436,7 +435,7 @@ def read_marker_frames(path: str | Path) -> MarkerFrames:
     if table.num_rows == 0:
         raise CorpusError("markers table has no rows", path=path)
     if utterance_id is None:
-        uniq = pc.unique(table.column("utterance_id").combine_chunks()).to_pylist()
+        uniq = table.column("utterance_id").combine_chunks().unique().to_pylist()
         if len(uniq) != 1:
             raise CorpusError(
                 f"expected one utterance per markers file, found {len(uniq)}: {uniq[:3]}",
@@ -548,7 +547,7 @@ def _marker_codes(column: pa.ChunkedArray, path: Path) -> tuple[np.ndarray, list
             codes = _to_numpy(marker.indices)
             return codes.astype(np.int64), dictionary
         marker = marker.cast(pa.string())  # re-encode: chunks may have had own dictionaries
-    marker = pc.dictionary_encode(marker)
+    marker = marker.dictionary_encode()
     codes = _to_numpy(marker.indices).astype(np.int64)
     return codes, marker.dictionary.to_pylist()
 
@@ -862,12 +861,14 @@ def fill_for_playback(motion_mm: np.ndarray, time_s: np.ndarray) -> np.ndarray:
     A player needs a value at every frame: a vertex's NaN samples are linearly
     interpolated in time between its neighbouring samples with data (held constant
     before the first and after the last), and a vertex with no data at all stays at
-    rest (0).
+    rest (0). When nothing needs filling, the result may be ``motion_mm`` itself
+    (float64, C order), not a copy.
     """
-    out = np.array(motion_mm, dtype=np.float64, copy=True, order="C")
-    bad = ~_finite_xyz(out)  # (F, V)
+    motion = np.ascontiguousarray(motion_mm, dtype=np.float64)
+    bad = ~_finite_xyz(motion)  # (F, V)
     if not bad.any():
-        return out
+        return motion
+    out = motion.copy()
     for v in np.flatnonzero(bad.any(axis=0)):
         good = ~bad[:, v]
         if not good.any():

@@ -417,6 +417,26 @@ def test_map_motion_rounds_as_four_sparse_products(full):
     assert (np.signbit(out) == np.signbit(expected)).all()
 
 
+def test_fill_for_playback_interpolates_gaps_in_time():
+    """NaN samples become the linear interpolation of their neighbours in time, held
+    at the ends; a vertex with no data stays at rest; the input is left as it was."""
+    t = np.arange(10) * PERIOD_S
+    motion = np.zeros((10, 3, 3))
+    motion[:, 0] = np.linspace(0.0, 9.0, 10)[:, None] * [1.0, -2.0, 0.5]
+    expected = motion.copy()
+    motion[3:6, 0] = np.nan  # inside: linear between frames 2 and 6
+    motion[:2, 1] = np.nan  # at the start: held from frame 2
+    motion[:, 1][2:] = 4.0
+    expected[:, 1] = 4.0
+    motion[:, 2] = np.nan  # never seen: rest
+    before = motion.copy()
+    out = facemap.fill_for_playback(motion, t)
+    np.testing.assert_allclose(out, expected, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(motion, before)
+    clean = np.ones((4, 2, 3))
+    np.testing.assert_array_equal(facemap.fill_for_playback(clean, t[:4]), clean)
+
+
 # --------------------------------------------------------------------------- files
 
 
