@@ -195,6 +195,8 @@ def time_job(paths: list[Path], reference: Path | None, out_dir: Path, jobs: int
         after.children_system - before.children_system
     )
     rss = [ln for ln in done.stderr.splitlines() if ln.startswith("child peak RSS")]
+    if rss and jobs > 1:
+        rss[-1] += " (the main process; each worker holds about one utterance more)"
     print(
         f"job (--jobs {jobs}): wall {wall:.2f} s, CPU {cpu:.2f} s, "
         f"{wall / len(paths) * 1e3:.1f} ms per utterance, {rss[-1] if rss else ''}"
