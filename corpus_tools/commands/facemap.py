@@ -209,7 +209,7 @@ def _single_blas_thread() -> None:
 
     Why: the PCA's eigen-decomposition rounds differently with another thread count, so
     a hand run on a multi-core machine would write other ``.glb`` bytes than the
-    workflow (measured: 30 of 126 clips of a take), and two BLAS threads on two busy
+    workflow (measured: 35 of 126 clips of a take), and two BLAS threads on two busy
     cores made the job twice as slow. Parallelism comes from ``--jobs`` instead. An
     explicit setting in the environment is kept; without effect once numpy is loaded.
     """
