@@ -49,9 +49,11 @@ for _sid, _pat, _take in TAKES:
             f"logs/{_sid}/{_pat}/facemap/{_take}.log",
         benchmark:
             f"results/benchmarks/{_sid}/{_pat}/facemap/{_take}.tsv"
-        threads: 1
+        # two worker processes (same bytes as one): a lone take job, e.g. after one
+        # changed cut, uses both cores; in a full -c2 build it changes little
+        threads: 2
         resources:
-            mem_mb=3000,
+            mem_mb=1200,
             runtime=60,
         params:
             layout=SPEAKERS[_sid]["layout"],
@@ -64,4 +66,4 @@ for _sid, _pat, _take in TAKES:
             " --layout {params.layout} --pattern {params.pattern}"
             " --reference {input.reference} --face-dir {params.out}"
             " --max-error-mm {params.max_error} --max-components {params.max_components}"
-            " --summary {output.records} {input.markers} > {log} 2>&1"
+            " --jobs {threads} --summary {output.records} {input.markers} > {log} 2>&1"

@@ -67,7 +67,7 @@ for _sid, _pat, _take in TAKES:
             f"results/benchmarks/{_sid}/{_pat}/segment/{_take}.tsv"
         threads: 1
         resources:
-            mem_mb=800,
+            mem_mb=500,
             runtime=60,
         params:
             take=_take,

@@ -21,7 +21,7 @@ rule sync:
         "results/benchmarks/{speaker}/{pattern}/sync/{take}.tsv"
     threads: 1
     resources:
-        mem_mb=1500,
+        mem_mb=600,
         runtime=30,
     params:
         window=config["sync"]["window_s"],
