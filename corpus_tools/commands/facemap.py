@@ -205,18 +205,18 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _single_blas_thread() -> None:
-    """Default the BLAS to one thread, as Snakemake does for a ``threads: 1`` job.
+    """Run the BLAS on one thread, whatever the environment says.
 
     Why: the PCA's eigen-decomposition rounds differently with another thread count, so
-    a hand run on a multi-core machine would write other ``.glb`` bytes than the
-    workflow (measured: 35 of 126 clips of a take), and two BLAS threads on two busy
-    cores made the job twice as slow. Parallelism comes from ``--jobs`` instead. An
-    explicit setting in the environment is kept; without effect once numpy is loaded.
+    the ``.glb`` bytes would depend on the machine's cores or on the job's ``threads``
+    (Snakemake sets ``OMP_NUM_THREADS`` etc. to them: measured, 35 of 126 clips of a take
+    differ with 2 threads, and the sample's ``w001.glb`` with ``threads: 2``), and two
+    BLAS threads on two busy cores made the job twice as slow. Parallelism comes from
+    ``--jobs`` (spawned workers inherit the setting). Without effect once numpy is
+    loaded, so it runs before the command imports it.
     """
-    if "numpy" in sys.modules:
-        return
     for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ.setdefault(var, "1")
+        os.environ[var] = "1"
 
 
 def _retain_freed_memory() -> None:
