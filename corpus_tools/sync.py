@@ -83,7 +83,7 @@ from typing import Protocol
 import numpy as np
 import soxr
 from scipy import fft as sfft
-from scipy import special
+from scipy import signal, stats
 
 from corpus_tools.errors import CorpusError
 from corpus_tools.io import wav
@@ -378,53 +378,6 @@ def _mono(block: np.ndarray, channel: int | None) -> np.ndarray:
 # --------------------------------------------------------------------------- streaming
 
 
-def _firwin(
-    numtaps: int,
-    cutoff_hz: float | Sequence[float],
-    rate_hz: float,
-    *,
-    pass_zero: bool = True,
-    kaiser_beta: float | None = None,
-) -> np.ndarray:
-    """Windowed-sinc linear-phase FIR, as ``scipy.signal.firwin`` designs it (float64).
-
-    Low-pass (``pass_zero``, one cut-off), high-pass (one cut-off, not ``pass_zero``) or
-    band-pass (two cut-offs), Hamming window or Kaiser (``kaiser_beta``), scaled to unit
-    gain at the centre of the first pass band. Written out here because importing
-    ``scipy.signal`` (and with it ``scipy.stats``) costs a sync job about 0.6 s.
-    """
-    edges = np.atleast_1d(np.asarray(cutoff_hz, dtype=float)) / (0.5 * rate_hz)
-    pass_nyquist = bool(edges.size & 1) ^ pass_zero
-    if pass_nyquist and numtaps % 2 == 0:
-        raise ValueError("a filter passing the Nyquist frequency needs odd numtaps")
-    bands = np.hstack(([0.0] * pass_zero, edges, [1.0] * pass_nyquist)).reshape(-1, 2)
-    m = np.arange(numtaps) - 0.5 * (numtaps - 1)
-    h = np.zeros(numtaps)
-    for left, right in bands:
-        h += right * np.sinc(right * m)
-        h -= left * np.sinc(left * m)
-    h *= np.hamming(numtaps) if kaiser_beta is None else np.kaiser(numtaps, kaiser_beta)
-    left, right = bands[0]
-    f_scale = 0.0 if left == 0 else (1.0 if right == 1 else 0.5 * (left + right))
-    return h / np.sum(h * np.cos(np.pi * m * f_scale))
-
-
-def _tukey(n: int, alpha: float) -> np.ndarray:
-    """Symmetric Tukey (tapered cosine) window of ``n`` points, as scipy's ``tukey``."""
-    if alpha <= 0:
-        return np.ones(n)
-    k = np.arange(n, dtype=float)
-    width = int(np.floor(alpha * (n - 1) / 2.0))
-    w = np.ones(n)
-    a = k[: width + 1]
-    w[: width + 1] = 0.5 * (1 + np.cos(np.pi * (-1 + 2.0 * a / alpha / (n - 1))))
-    b = k[n - width - 1 :]
-    w[n - width - 1 :] = 0.5 * (
-        1 + np.cos(np.pi * (-2.0 / alpha + 1 + 2.0 * b / alpha / (n - 1)))
-    )
-    return w
-
-
 @functools.lru_cache(maxsize=16)
 def _ols_plan(h_bytes: bytes, n_taps: int) -> tuple[int, np.ndarray]:
     """FFT size and filter spectrum (complex64) for :func:`_conv_valid`."""
@@ -539,11 +492,13 @@ class _Envelope:
             else None
         )
         taps = int(4 * rm / lo) | 1
-        bp = _firwin(taps, [lo, min(hi, 0.45 * rm)], rm, pass_zero=False)
+        bp = signal.firwin(taps, [lo, min(hi, 0.45 * rm)], fs=rm, pass_zero=False)
         q = rm // params.coarse_rate_hz
-        lp = _firwin(8 * q + 1, params.coarse_cutoff_hz, rm, kaiser_beta=8.0)
+        lp = signal.firwin(
+            8 * q + 1, params.coarse_cutoff_hz, fs=rm, window=("kaiser", 8.0)
+        )
         rc = params.coarse_rate_hz
-        hp = _firwin(int(2 * rc) | 1, 3.0, rc, pass_zero=False)
+        hp = signal.firwin(int(2 * rc) | 1, 3.0, fs=rc, pass_zero=False)
         self.band = _StreamFIR(bp)
         self.low = _StreamFIR(lp, q)
         self.high = _StreamFIR(hp)
@@ -861,7 +816,7 @@ def _measure_windows(
     """
     n_win = round(params.window_s * rate_hz)
     d = video.factor
-    taper = _tukey(n_win // d, 0.1)
+    taper = signal.windows.tukey(n_win // d, 0.1)
     guard = 0.01
     ratio = 1.0 + model.drift
     excl = max(1, round(1e-3 * rate_hz))
@@ -1248,20 +1203,7 @@ def _small_sample_factor(dof: int) -> float:
     22 and tends to 1.
     """
     q = 0.99865
-    return float(special.stdtrit(max(dof, 1), q) / special.ndtri(q))
-
-
-def _theil_sen(y: np.ndarray, x: np.ndarray) -> tuple[float, float]:
-    """Theil-Sen line ``(slope, intercept)``, as ``scipy.stats.theilslopes`` gives it.
-
-    Slope: the median of the pairwise slopes (pairs with distinct ``x``); intercept:
-    ``median(y) - slope * median(x)``.
-    """
-    dx = x[:, None] - x
-    dy = y[:, None] - y
-    pos = dx > 0
-    slope = float(np.median(dy[pos] / dx[pos]))
-    return slope, float(np.median(y) - slope * np.median(x))
+    return float(stats.t.ppf(q, max(dof, 1)) / stats.norm.ppf(q))
 
 
 def _robust_fit(
@@ -1281,7 +1223,7 @@ def _robust_fit(
         return None
     tc, yc = t[conf], y[conf]
     if n_conf >= 3:
-        slope, icpt = _theil_sen(yc, tc)
+        slope, icpt, _, _ = stats.theilslopes(yc, tc)
     elif start is not None:
         slope, icpt = start.drift, start.offset
     else:

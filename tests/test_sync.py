@@ -393,34 +393,6 @@ def test_hard_case_thirty_minutes_0db_reverb_100ppm(tmp_path):
 # ------------------------------------------------------------- the fast paths' numerics
 
 
-def test_filter_designs_and_statistics_equal_scipys():
-    """The module does not import scipy.signal/stats (0.6 s a job); its own versions of
-    firwin, tukey, theilslopes and the t quantile give scipy's numbers (to 1e-12)."""
-    from scipy import signal, stats
-
-    cases = [
-        ((241, [200.0, 4000.0], 12000), {"pass_zero": False}, {"pass_zero": False}),
-        ((97, 80.0, 12000), {"kaiser_beta": 8.0}, {"window": ("kaiser", 8.0)}),
-        ((2001, 3.0, 1000), {"pass_zero": False}, {"pass_zero": False}),
-    ]
-    for (n, cut, fs), ours_kw, scipy_kw in cases:
-        ours = sync._firwin(n, cut, fs, **ours_kw)
-        ref = signal.firwin(n, cut, fs=fs, **scipy_kw)
-        assert np.abs(ours - ref).max() <= 1e-12 * np.abs(ref).max()
-    for n in (11, 24000, 96000):
-        assert np.abs(sync._tukey(n, 0.1) - signal.windows.tukey(n, 0.1)).max() <= 1e-12
-    rng = np.random.default_rng(4)
-    t = np.sort(rng.uniform(0, 500, 200))
-    y = 4e-5 * t + 1e-6 * rng.standard_normal(200)
-    slope, icpt = sync._theil_sen(y, t)
-    ref = stats.theilslopes(y, t)
-    assert abs(slope - ref[0]) <= 1e-12 * abs(ref[0])
-    assert abs(icpt - ref[1]) <= 1e-15 + 1e-12 * abs(ref[1])
-    for dof in (1, 6, 507):
-        ref = stats.t.ppf(0.99865, dof) / stats.norm.ppf(0.99865)
-        assert abs(sync._small_sample_factor(dof) - ref) <= 1e-12 * ref
-
-
 def test_overlap_save_equals_direct_convolution():
     rng = np.random.default_rng(2)
     for n_taps, n in ((97, 5000), (241, 40000), (2001, 30011), (241, 241), (97, 100)):
