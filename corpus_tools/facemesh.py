@@ -38,8 +38,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import splev, splprep
-from scipy.spatial import Delaunay, cKDTree
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
@@ -527,6 +525,8 @@ def _outline(spacing_mm: float) -> np.ndarray:
     right = left[-2:0:-1] * [-1.0, 1.0]
     # counter-clockwise seen from +z: top centre -> speaker's right (-x) -> chin -> left
     ring = np.concatenate([left[:1], right[::-1], left[:0:-1]])
+    from scipy.interpolate import splev, splprep  # template generation only
+
     tck, _ = splprep([ring[:, 0], ring[:, 1]], s=0, per=1)
     u = np.linspace(0.0, 1.0, 4001)[:-1]
     xs, ys = splev(u, tck)
@@ -563,6 +563,8 @@ def template_mesh() -> FaceMesh:
     Returns a mesh of about 750 triangles whose boundary is four loops: the face
     outline, the mouth opening and the two eye openings (see the module docstring).
     """
+    from scipy.spatial import cKDTree  # here: reading a mesh needs no scipy.spatial
+
     outline = _outline(_OUTLINE_SPACING_MM)
     holes = [_mouth_rim(_RIM_SPACING_MM)] + [
         _eye_rim(c, _RIM_SPACING_MM) for c in EYE_CENTRES_MM
@@ -678,6 +680,8 @@ def _check_rims(tri: np.ndarray, rings: list[np.ndarray]) -> None:
 
 
 def _domain_triangles(points: np.ndarray, in_domain) -> np.ndarray:
+    from scipy.spatial import Delaunay
+
     tri = Delaunay(points).simplices
     centroids = points[tri].mean(axis=1)
     return tri[in_domain(centroids)].astype(np.int64)

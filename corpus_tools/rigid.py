@@ -39,8 +39,6 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy import ndimage
-from scipy.spatial.transform import Rotation
 
 __all__ = [
     "METHODS",
@@ -259,6 +257,8 @@ def quaternion_wxyz(rotation: np.ndarray) -> np.ndarray:
     out = np.full((*rotation.shape[:-2], 4), np.nan)
     ok = np.isfinite(rotation).all(axis=(-1, -2))
     if ok.any():
+        from scipy.spatial.transform import Rotation  # imported when used: ~0.1 s a job
+
         xyzw = Rotation.from_matrix(rotation[ok]).as_quat(canonical=False)
         wxyz = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)
         wxyz *= np.where(wxyz[:, :1] < 0, -1.0, 1.0)
@@ -398,6 +398,7 @@ def _local_quadratic(values: np.ndarray, weights: np.ndarray, sigma: float) -> n
     k = np.arange(-radius, radius + 1, dtype=np.float64)
     kernel = np.exp(-0.5 * (k / sigma) ** 2)
     vals = np.where(weights[:, None] > 0, values, 0.0)
+    from scipy import ndimage  # imported when used (facemap loads this module, not this)
 
     def corr(x: np.ndarray, power: int) -> np.ndarray:
         # sum_k K(k) k^power x[f + k]
