@@ -36,6 +36,7 @@ difference is exactly the head's motion since then, which normalization removed.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
@@ -564,8 +565,10 @@ class HeadPose:
     ----------
     time_s
         ``(F,)`` s from the clip start.
-    rotation
-        ``(F, 3, 3)`` head frame -> lab rotation (identity where invalid).
+    quat_wxyz
+        ``(F, 4)`` head frame -> lab rotation as unit quaternions (NaN where invalid);
+        :attr:`rotation` gives the matrices (computed when first asked for: a take's QC
+        summary needs only the translations, and scipy.spatial costs 0.6 s to import).
     translation_mm
         ``(F, 3)`` head-frame origin in the lab, mm (NaN where invalid).
     rms_mm
@@ -577,11 +580,22 @@ class HeadPose:
     """
 
     time_s: np.ndarray
-    rotation: np.ndarray
+    quat_wxyz: np.ndarray
     translation_mm: np.ndarray
     rms_mm: np.ndarray
     n_refs: np.ndarray
     valid: np.ndarray
+
+    @functools.cached_property
+    def rotation(self) -> np.ndarray:
+        """``(F, 3, 3)`` head frame -> lab rotation (identity where invalid)."""
+        from scipy.spatial.transform import Rotation
+
+        rotation = np.broadcast_to(np.eye(3), (len(self.valid), 3, 3)).copy()
+        if self.valid.any():
+            q = self.quat_wxyz[self.valid]
+            rotation[self.valid] = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+        return rotation
 
     @property
     def first_valid(self) -> int | None:
@@ -592,23 +606,18 @@ class HeadPose:
 
 def read_head_pose(path: str | os.PathLike[str]) -> HeadPose:
     """Read a ``headpose`` Parquet file (columns checked; CorpusError naming it)."""
-    from scipy.spatial.transform import Rotation
-
     from corpus_tools import tables
 
     table = tables.read_headpose(path)
     col = {n: table.column(n).to_numpy(zero_copy_only=False) for n in table.column_names}
     q_wxyz = np.stack([col[k].astype(np.float64) for k in ("qw", "qx", "qy", "qz")], axis=1)
     valid = col["valid"].astype(bool) & np.isfinite(q_wxyz).all(axis=1)
-    rotation = np.broadcast_to(np.eye(3), (len(valid), 3, 3)).copy()
-    if valid.any():
-        q = q_wxyz[valid]
-        rotation[valid] = Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix()
+    q_wxyz[~valid] = np.nan
     translation = np.stack([col[k].astype(np.float64) for k in ("tx", "ty", "tz")], axis=1)
     translation[~valid] = np.nan
     return HeadPose(
         time_s=col["time_s"].astype(np.float64),
-        rotation=rotation,
+        quat_wxyz=q_wxyz,
         translation_mm=translation,
         rms_mm=col["rms_mm"].astype(np.float64),
         n_refs=col["n_refs"].astype(np.int64),
