@@ -18,7 +18,8 @@ for _sid, _spk in SPEAKERS.items():
             f"results/benchmarks/sample/{_sid}.tsv"
         threads: 1
         resources:
-            mem_mb=6000 if _spk["sample"].get("items") == "all" else 2000,
+            # measured: 1.44 GB for a full-size pattern (numpy C3D writer)
+            mem_mb=2500 if _spk["sample"].get("items") == "all" else 2000,
             runtime=30,
         params:
             out=lambda w, output: Path(output.truth).parent.parent,
