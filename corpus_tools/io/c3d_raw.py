@@ -215,65 +215,92 @@ class FloatLayout:
         return abs(float(np.float32(np.asarray(value).ravel()[0])))
 
 
-def _decode_parameters(params: bytes) -> dict[str, dict[str, object]] | None:
-    """All parameters of an Intel parameter section; None if it cannot be decoded."""
+@dataclass(frozen=True)
+class ParameterEntry:
+    """Where one parameter of an Intel parameter section is (its value not decoded).
+
+    ``kind`` is the C3D type (-1 char, 1 byte, 2 int16, 4 float32), ``dims`` its
+    dimensions as stored, ``data`` the byte offset of its value in the section's bytes.
+    """
+
+    group: str
+    name: str
+    kind: int
+    dims: tuple[int, ...]
+    data: int
+
+
+def parameter_entries(blob: bytes, start: int = 0) -> list[ParameterEntry] | None:
+    """Walk the parameter section that begins at ``blob[start]`` (Intel layout).
+
+    One walker for the reader (which decodes the values) and the writer (which patches
+    them in place). None if the section is truncated, a parameter names a group that is
+    not defined, or a type is unknown.
+    """
     groups: dict[int, str] = {}
-    raw: list[tuple[int, str, object]] = []
-    off = 4
-    n = len(params)
+    found: list[tuple[int, str, int, tuple[int, ...], int]] = []
+    off = start + 4
+    n = len(blob)
     while off + 2 <= n:
-        n_chars = abs(struct.unpack_from("b", params, off)[0])
-        gid = struct.unpack_from("b", params, off + 1)[0]
+        n_chars = abs(struct.unpack_from("b", blob, off)[0])
+        gid = struct.unpack_from("b", blob, off + 1)[0]
         if n_chars == 0:
             break
         name_end = off + 2 + n_chars
         if name_end + 2 > n:
             return None
-        name = params[off + 2 : name_end].decode("latin-1").strip()  # case kept, as ezc3d
-        (next_off,) = struct.unpack_from("<h", params, name_end)
+        name = blob[off + 2 : name_end].decode("latin-1").strip()  # case kept, as ezc3d
+        (next_off,) = struct.unpack_from("<h", blob, name_end)
         if gid < 0:
             groups[-gid] = name
         elif gid > 0:
             if name_end + 4 > n:
                 return None
-            kind = struct.unpack_from("b", params, name_end + 2)[0]
-            ndims = params[name_end + 3]
-            dims = list(params[name_end + 4 : name_end + 4 + ndims])
+            kind = struct.unpack_from("b", blob, name_end + 2)[0]
+            ndims = blob[name_end + 3]
+            dims = tuple(blob[name_end + 4 : name_end + 4 + ndims])
             data = name_end + 4 + ndims
             size = {-1: 1, 1: 1, 2: 2, 4: 4}.get(kind)
-            if size is None:
-                return None
             count = int(np.prod(dims)) if dims else 1
-            if data + count * size > n:
+            if size is None or data + count * size > n:
                 return None
-            blob = params[data : data + count * size]
-            value: object
-            if kind == -1:
-                text = blob.decode("latin-1")
-                if len(dims) <= 1:
-                    value = [text.rstrip()] if count else []
-                else:
-                    width = dims[0]
-                    n_strings = int(np.prod(dims[1:]))
-                    value = [
-                        text[i * width : (i + 1) * width].rstrip() for i in range(n_strings)
-                    ]
-            else:
-                dtype = {1: "<i1", 2: "<i2", 4: "<f4"}[kind]
-                arr = np.frombuffer(blob, dtype=dtype).astype(
-                    np.float64 if kind == 4 else np.int64
-                )
-                value = arr.reshape(dims[::-1]).T if len(dims) > 1 else arr
-            raw.append((gid, name, value))
+            found.append((gid, name, kind, dims, data))
         if next_off <= 0:
             break
         off = name_end + next_off
+    if any(gid not in groups for gid, *_ in found):
+        return None
+    return [ParameterEntry(groups[g], name, k, d, at) for g, name, k, d, at in found]
+
+
+def _decode_parameters(params: bytes) -> dict[str, dict[str, object]] | None:
+    """All parameters of an Intel parameter section; None if it cannot be decoded."""
+    entries = parameter_entries(params)
+    if entries is None:
+        return None
     out: dict[str, dict[str, object]] = {}
-    for gid, name, value in raw:
-        group = groups.get(gid)
-        if group is None:
-            return None
-        out.setdefault(group, {})[name] = value
+    for e in entries:
+        count = int(np.prod(e.dims)) if e.dims else 1
+        size = 1 if e.kind == -1 else abs(e.kind)
+        blob = params[e.data : e.data + count * size]
+        value: object
+        if e.kind == -1:
+            text = blob.decode("latin-1")
+            if len(e.dims) <= 1:
+                value = [text.rstrip()] if count else []
+            else:
+                width = e.dims[0]
+                n_strings = int(np.prod(e.dims[1:]))
+                value = [
+                    text[i * width : (i + 1) * width].rstrip() for i in range(n_strings)
+                ]
+        else:
+            dtype = {1: "<i1", 2: "<i2", 4: "<f4"}[e.kind]
+            arr = np.frombuffer(blob, dtype=dtype).astype(
+                np.float64 if e.kind == 4 else np.int64
+            )
+            value = arr.reshape(e.dims[::-1]).T if len(e.dims) > 1 else arr
+        out.setdefault(e.group, {})[e.name] = value
     return out
 
 

@@ -46,6 +46,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from corpus_tools.io.c3d_raw import parameter_entries
+
 __all__ = [
     "BLOCK_BYTES",
     "C3DTemplate",
@@ -116,35 +118,8 @@ class C3DTemplate:
 
 def _records(blob: bytes, start: int) -> dict[tuple[str, str], tuple[int, tuple, int]]:
     """``(group, name) -> (type, dims, data offset)`` of every parameter (Intel layout)."""
-    groups: dict[int, str] = {}
-    found: list[tuple[int, str, int, tuple[int, ...], int]] = []
-    off = start + 4
-    end = len(blob)
-    while off + 2 <= end:
-        n_chars = abs(struct.unpack_from("b", blob, off)[0])
-        gid = struct.unpack_from("b", blob, off + 1)[0]
-        if n_chars == 0:
-            break
-        name_end = off + 2 + n_chars
-        if name_end + 4 > end:
-            break
-        name = blob[off + 2 : name_end].decode("latin-1")
-        (next_off,) = struct.unpack_from("<h", blob, name_end)
-        if gid < 0:
-            groups[-gid] = name
-        elif gid > 0:
-            kind = struct.unpack_from("b", blob, name_end + 2)[0]
-            ndims = blob[name_end + 3]
-            dims = tuple(blob[name_end + 4 : name_end + 4 + ndims])
-            found.append((gid, name, kind, dims, name_end + 4 + ndims))
-        if next_off <= 0:
-            break
-        off = name_end + next_off
-    out: dict[tuple[str, str], tuple[int, tuple, int]] = {}
-    for gid, name, kind, dims, data in found:
-        if gid in groups:
-            out[(groups[gid], name)] = (kind, dims, data)
-    return out
+    entries = parameter_entries(blob, start) or []
+    return {(e.group, e.name): (e.kind, e.dims, e.data) for e in entries}
 
 
 def parse_template(blob: bytes) -> C3DTemplate | None:
