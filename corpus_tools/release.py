@@ -401,10 +401,9 @@ def _check_payload_complete(table: Any, staging: Path) -> None:
         present.setdefault((row["speaker"], row["pattern"]), set()).update(have)
     for row in rows:
         expected = set(_CORE_PATHS) | present[(row["speaker"], row["pattern"])]
-        lost = [c for c, _, _ in PATH_COLUMNS if c in expected and row[c] is None]
+        lost = [(sub, ext) for c, sub, ext in PATH_COLUMNS if c in expected and not row[c]]
         if lost:
-            col = dict((c, (sub, ext)) for c, sub, ext in PATH_COLUMNS)
-            sub, ext = col[lost[0]]
+            sub, ext = lost[0]
             rel = f"{row['speaker']}/{row['pattern']}/{sub}/{row['item_id']}.{ext}"
             raise CorpusError(
                 f"{row['utterance_id']} has no {sub} .{ext} file in staging (deleted after "
