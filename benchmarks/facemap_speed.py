@@ -2,7 +2,7 @@
 
 Two passes over the same utterances:
 
-1. in process, each step of :func:`corpus_tools.facemap.facemap_utterance` timed on
+1. in process, each step of :func:`corpus_tools.face.facemap.facemap_utterance` timed on
    its own (reading the markers, mapping the motion, the tidy table, the Parquet write,
    the gap fill, the PCA, the ``.glb``), median and total CPU ms per utterance;
 2. the whole job as ``corpus-tools facemap`` in a child process (one BLAS thread, as
@@ -42,8 +42,9 @@ import numpy as np  # noqa: E402
 import pyarrow as pa  # noqa: E402
 import pyarrow.parquet as pq  # noqa: E402
 
-from corpus_tools import facemap, facemesh, gltf  # noqa: E402
-from corpus_tools.layout import read_layout  # noqa: E402
+from corpus_tools.face import facemap, gltf  # noqa: E402
+from corpus_tools.face import mesh as facemesh  # noqa: E402
+from corpus_tools.session.layout import read_layout  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MESH = REPO / "config" / "face" / "template.obj"

@@ -23,16 +23,20 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from corpus_tools import rigid
-from corpus_tools.io.c3d import read_c3d, write_c3d
-from corpus_tools.layout import read_layout
-from corpus_tools.normalize import (
-    FRAME_PERIOD_S,
+from corpus_tools.headmotion import rigid
+from corpus_tools.headmotion.build_reference import build_reference
+from corpus_tools.headmotion.normalize import (
     NormalizeConfig,
     normalize_points,
     write_products,
 )
-from corpus_tools.reference import build_reference, load_reference, save_reference
+from corpus_tools.headmotion.reference import (
+    load_reference,
+    save_reference,
+)
+from corpus_tools.io.c3d import read_c3d, write_c3d
+from corpus_tools.session.layout import read_layout
+from corpus_tools.timecode import MOCAP_FRAME_PERIOD_S
 
 # the job as a child process that reports its own peak RSS (VmHWM: getrusage of a forked
 # child would include the parent's pages at fork time)
@@ -62,7 +66,7 @@ def generate(
 ) -> np.ndarray:
     """Lab markers ``(n_frames, 137, 3)`` mm: moving head and torso, speech, noise, gaps."""
     rng = np.random.default_rng(seed)
-    t = np.arange(n_frames) * FRAME_PERIOD_S
+    t = np.arange(n_frames) * MOCAP_FRAME_PERIOD_S
     moving = np.isin(roles, ("face", "neck"))
     modes = (
         np.random.default_rng(0).normal(0, 1.5, (3, roles.size, 3)) * moving[None, :, None]
@@ -104,7 +108,7 @@ def main() -> int:
     rng = np.random.default_rng(2)
     # 875 items averaging ~3.4 s: 50 min; lengths in whole video frames (4 mocap frames)
     seconds = rng.uniform(1.2, 5.6, size=args.n_utterances)
-    lengths = (np.round(seconds / FRAME_PERIOD_S / 4) * 4).astype(int)
+    lengths = (np.round(seconds / MOCAP_FRAME_PERIOD_S / 4) * 4).astype(int)
 
     with tempfile.TemporaryDirectory() as tmp:
         work = args.workdir or Path(tmp)
@@ -133,7 +137,8 @@ def main() -> int:
         n_frames = int(lengths.sum())
         print(
             f"generated {len(clips)} clips, {n_frames} mocap frames "
-            f"({n_frames * FRAME_PERIOD_S / 60:.1f} min), 137 markers, in {gen_s:.1f} s"
+            f"({n_frames * MOCAP_FRAME_PERIOD_S / 60:.1f} min), 137 markers, "
+            f"in {gen_s:.1f} s"
         )
 
         t0 = time.perf_counter()

@@ -23,6 +23,9 @@ FRAME_RATE = Fraction(30000, 1001)
 FRAME_DURATION = Fraction(1001, 30000)
 """Seconds per video frame."""
 
+MOCAP_FRAME_PERIOD_S = 1001 / 120000
+"""One genlocked mocap frame: a quarter of an NTSC video frame (s)."""
+
 NOMINAL_FPS = 30
 FRAMES_PER_10_MINUTES = 17982  # 10 * 60 * 30 - 9 * 2
 FRAMES_PER_MINUTE = 1798  # a minute with two labels dropped

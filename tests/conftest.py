@@ -10,6 +10,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
@@ -59,8 +60,8 @@ def truth_plan_inputs(
     import csv
     import json
 
-    from corpus_tools.cuts import read_takes
-    from corpus_tools.probe import probe_take
+    from corpus_tools.session.cutlist import read_takes
+    from corpus_tools.session.probe import probe_take
 
     raw = sample_session / pattern
     with (sample_session / "truth" / "sync.tsv").open(newline="") as handle:
@@ -122,3 +123,22 @@ def run_snakemake(workdir: Path, *args: str, timeout: float = 1200):
         text=True,
         timeout=timeout,
     )
+
+
+def render_test_pattern(frame_index: int) -> np.ndarray:
+    """A (480, 720, 3) uint8 RGB test picture that changes with ``frame_index``.
+
+    Colour bars with a moving bar; for the DV reader's tests (the sample generator draws
+    real faces).
+    """
+    img = np.empty((480, 720, 3), np.uint8)
+    bars = np.array(
+        [[191, 191, 191], [191, 191, 0], [0, 191, 191], [0, 191, 0],
+         [191, 0, 191], [191, 0, 0], [0, 0, 191]], dtype=np.uint8,
+    )  # fmt: skip
+    img[:] = bars[np.arange(720) * 7 // 720][None, :, :]
+    x = (int(frame_index) * 8) % 720
+    img[:, x : x + 16] = 255
+    y = (int(frame_index) * 3) % 480
+    img[y : y + 8, :] = 16
+    return img

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from corpus_tools.manifest import diff_manifests
+from corpus_tools.release.manifest import diff_manifests
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

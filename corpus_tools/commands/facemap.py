@@ -45,8 +45,8 @@ from corpus_tools.errors import CorpusError
 if TYPE_CHECKING:  # the heavy modules are imported when the command runs
     import numpy as np
 
-    from corpus_tools.facemap import Assignment, FaceSummary
-    from corpus_tools.facemesh import FaceMesh
+    from corpus_tools.face.facemap import Assignment, FaceSummary
+    from corpus_tools.face.mesh import FaceMesh
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -121,8 +121,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 def run(args: argparse.Namespace) -> int:
     _single_blas_thread()
     _retain_freed_memory()
-    from corpus_tools import facemap, facemesh
-    from corpus_tools.layout import read_layout
+    from corpus_tools.face import facemap
+    from corpus_tools.face import mesh as facemesh
+    from corpus_tools.session.layout import read_layout
 
     if args.markers and (args.face_dir is None or args.summary is None):
         raise CorpusError("--face-dir and --summary are required with marker files")
@@ -156,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
         raise CorpusError(exc.message, path=args.placement, item=exc.item) from None
 
     if args.figure is not None:
-        from corpus_tools.facemap_figure import assignment_figure
+        from corpus_tools.face.figure import assignment_figure
 
         title = (
             f"{mesh.name}, pattern {args.pattern}: {mesh.n_vertices} vertices, "
@@ -253,7 +254,7 @@ class _Job:
     provenance: dict[str, object]
 
     def map_one(self, path: Path) -> FaceSummary:
-        from corpus_tools import facemap
+        from corpus_tools.face import facemap
 
         return facemap.facemap_utterance(
             facemap.read_marker_frames(path),

@@ -1,7 +1,7 @@
 """``corpus-tools normalize``: remove head motion from a take's utterance clips.
 
 One call per take: every clip (a per-utterance C3D segment) is normalized into the
-speaker's reference pose (:mod:`corpus_tools.normalize`) and written as
+speaker's reference pose (:mod:`corpus_tools.headmotion.normalize`) and written as
 ``<markers-dir>/<item>.parquet`` and ``<headpose-dir>/<item>.parquet`` (item = the clip's
 file stem, utterance id ``<speaker>-<pattern>-<item>``); a JSON list with one summary per
 utterance goes to ``--summary``. The ``forehead`` pattern has no markers product (its
@@ -18,9 +18,13 @@ from pathlib import Path
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
-from corpus_tools.layout import PATTERNS, read_layout
-from corpus_tools.normalize import NormalizeConfig, normalize_trial, write_products
-from corpus_tools.reference import load_reference
+from corpus_tools.headmotion.normalize import (
+    NormalizeConfig,
+    normalize_trial,
+    write_products,
+)
+from corpus_tools.headmotion.reference import load_reference
+from corpus_tools.session.layout import PATTERNS, read_layout
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

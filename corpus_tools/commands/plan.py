@@ -6,14 +6,14 @@ import argparse
 import sys
 
 from corpus_tools.atomic import write_text_atomic
-from corpus_tools.inventory import read_inventory
-from corpus_tools.plan import (
+from corpus_tools.segment.plan import (
     check_coverage,
     coverage_tsv,
     index_by_take,
     make_plan,
     plan_json_text,
 )
+from corpus_tools.session.inventory import read_inventory
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

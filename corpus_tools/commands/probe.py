@@ -8,7 +8,7 @@ import sys
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
-from corpus_tools.probe import DEFAULT_LAYOUT, probe_file, probe_take
+from corpus_tools.session.probe import DEFAULT_LAYOUT, probe_file, probe_take
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -33,9 +33,11 @@ import argparse
 import time
 from pathlib import Path
 
-from corpus_tools import qc, qc_figures, qc_summary
 from corpus_tools.errors import CorpusError
-from corpus_tools.layout import PATTERNS, read_layout
+from corpus_tools.qc import figures as qc_figures
+from corpus_tools.qc import measures as qc
+from corpus_tools.qc import take_summary as qc_summary
+from corpus_tools.session.layout import PATTERNS, read_layout
 
 OUTPUTS = (
     "coverage.html",

@@ -2,7 +2,7 @@
 
 One call per take (the workflow's ``qc_take_*`` jobs) reads the take's records and each
 of its utterances' clip C3D, head pose and markers Parquet (one utterance at a time) and
-writes the small JSON summary :mod:`corpus_tools.qc_summary` describes; ``corpus-tools
+writes the small JSON summary :mod:`corpus_tools.qc.take_summary` describes; ``corpus-tools
 qc --take-summaries`` merges them. Progress goes to standard output, one line per
 utterance. Exit status 0, or 2 on bad input (a missing or malformed file, named).
 """
@@ -12,9 +12,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from corpus_tools import qc, qc_summary
 from corpus_tools.errors import CorpusError
-from corpus_tools.layout import PATTERNS, read_layout
+from corpus_tools.qc import measures as qc
+from corpus_tools.qc import take_summary as qc_summary
+from corpus_tools.session.layout import PATTERNS, read_layout
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

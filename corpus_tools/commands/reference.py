@@ -3,8 +3,8 @@
 Reads the pattern's takes (first take first), picks the first frame with every head
 reference visible (and, separately, every neck reference), refines and registers the
 reference pose onto the layout template, and stores it with the rest positions of every
-marker as JSON (see :mod:`corpus_tools.reference`). Exit status 0, or 2 on bad input
-(no complete reference frame, a missing marker, an unreadable file).
+marker as JSON (see :mod:`corpus_tools.headmotion.reference`). Exit status 0, or 2 on bad
+input (no complete reference frame, a missing marker, an unreadable file).
 """
 
 from __future__ import annotations
@@ -13,8 +13,12 @@ import argparse
 from pathlib import Path
 
 from corpus_tools.errors import CorpusError
-from corpus_tools.layout import PATTERNS, read_layout
-from corpus_tools.reference import build_reference, find_reference_frame, save_reference
+from corpus_tools.headmotion.build_reference import build_reference
+from corpus_tools.headmotion.reference import (
+    find_reference_frame,
+    save_reference,
+)
+from corpus_tools.session.layout import PATTERNS, read_layout
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -12,8 +12,8 @@ import json
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
-from corpus_tools.index import load_records, load_texts
-from corpus_tools.release import assemble_release
+from corpus_tools.release.assemble import assemble_release
+from corpus_tools.release.index import load_records, load_texts
 
 
 def _label_value(text: str) -> tuple[str, str]:

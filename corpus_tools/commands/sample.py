@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
-from corpus_tools.layout import PATTERNS
 from corpus_tools.sample.session import ITEMS_CHOICES, generate_session
+from corpus_tools.session.layout import PATTERNS
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

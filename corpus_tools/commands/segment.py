@@ -7,9 +7,9 @@ import json
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
-from corpus_tools.inventory import read_inventory
-from corpus_tools.plan import index_by_take, make_plan, plan_json_text, read_plan
-from corpus_tools.segment import segment_take
+from corpus_tools.segment.clips import segment_take
+from corpus_tools.segment.plan import index_by_take, make_plan, plan_json_text, read_plan
+from corpus_tools.session.inventory import read_inventory
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -121,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
     )
     text = json.dumps(result.to_json_dict(), indent=2) + "\n"
     if args.figure:
-        from corpus_tools.sync_figure import save_sync_figure
+        from corpus_tools.sync.figure import save_sync_figure
 
         save_sync_figure(result, args.figure)
     if args.out:

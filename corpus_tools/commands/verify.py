@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-from corpus_tools.bag import verify_release
+from corpus_tools.release.bag import verify_release
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:

@@ -68,7 +68,6 @@ __all__ = [
     "read_dv_audio",
     "read_frame_audio_samples",
     "read_frame_timecodes",
-    "render_test_pattern",
     "set_frame_timecodes",
     "write_dv",
 ]
@@ -777,22 +776,3 @@ def extract_dv_from_avi(src: str | os.PathLike[str], dst: str | os.PathLike[str]
                 path=src,
             )
         probe_dv(tmp)
-
-
-def render_test_pattern(frame_index: int) -> np.ndarray:
-    """A (480, 720, 3) uint8 RGB test picture that changes with ``frame_index``.
-
-    Colour bars with a moving bar; for tests of this module only (the sample generator
-    draws real faces).
-    """
-    img = np.empty((HEIGHT, WIDTH, 3), np.uint8)
-    bars = np.array(
-        [[191, 191, 191], [191, 191, 0], [0, 191, 191], [0, 191, 0],
-         [191, 0, 191], [191, 0, 0], [0, 0, 191]], dtype=np.uint8,
-    )  # fmt: skip
-    img[:] = bars[np.arange(WIDTH) * 7 // WIDTH][None, :, :]
-    x = (int(frame_index) * 8) % WIDTH
-    img[:, x : x + 16] = 255
-    y = (int(frame_index) * 3) % HEIGHT
-    img[y : y + 8, :] = 16
-    return img

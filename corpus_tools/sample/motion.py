@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from corpus_tools.layout import Layout
+from corpus_tools.session.layout import Layout
 
 #: Head frame -> lab rotation at rest (columns: head +x, +y, +z in lab coordinates).
 LAB_FROM_HEAD_REST = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])

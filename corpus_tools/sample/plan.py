@@ -23,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from corpus_tools.errors import CorpusError
-from corpus_tools.inventory import Item
 from corpus_tools.sample.speech import synthesize_item
+from corpus_tools.session.inventory import Item
 from corpus_tools.timecode import FRAMES_PER_10_MINUTES
 
 RATE_HZ = 48000

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from corpus_tools.layout import Layout
+from corpus_tools.session.layout import Layout
 
 WIDTH, HEIGHT = 720, 480
 PX_PER_MM = 1.8

@@ -44,10 +44,8 @@ import numpy as np
 
 from corpus_tools.atomic import atomic_path
 from corpus_tools.errors import CorpusError
-from corpus_tools.inventory import read_inventory
 from corpus_tools.io.c3d import write_c3d
 from corpus_tools.io.dv import write_dv
-from corpus_tools.layout import PATTERNS, Layout, read_layout
 from corpus_tools.sample import motion as mo
 from corpus_tools.sample.acoustics import (
     active_rms,
@@ -80,6 +78,8 @@ from corpus_tools.sample.truth import (
     write_table,
     write_tsv,
 )
+from corpus_tools.session.inventory import read_inventory
+from corpus_tools.session.layout import PATTERNS, Layout, read_layout
 from corpus_tools.timecode import audio_samples_for_frames, format_timecode
 
 REPO_ROOT = Path(__file__).resolve().parents[2]

@@ -1,0 +1,116 @@
+"""Marker layouts: which markers a pattern has, their regions, roles and template positions.
+
+A layout table (``config/layouts/*.tsv``) has one row per marker: ``name``, ``region``,
+``side`` (``l`` speaker's left, ``r`` right, ``m`` midline), ``role`` (``head_ref``: rigid
+with the skull, used to remove head motion; ``neck_ref``: rigid with the torso, used for
+the neck frame; ``face``; ``neck``), ``patterns`` (comma-separated marker patterns the
+marker belongs to) and ``x_mm, y_mm, z_mm``, its nominal position on the template head.
+
+The template head frame: origin at the midpoint of the two temple markers, +x towards the
+speaker's left, +y up, +z forward (out of the face). Normalized corpus markers are
+expressed in this frame (see :mod:`corpus_tools.headmotion.reference`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from corpus_tools.errors import CorpusError
+from corpus_tools.textio import read_tsv
+
+ROLES = ("head_ref", "neck_ref", "face", "neck")
+SIDES = ("l", "r", "m")
+PATTERNS = ("full", "half", "forehead")
+REGIONS = ("eyebrow", "eye", "nose", "lip", "cheek", "contour", "jaw", "neck", "forehead")
+COLUMNS = ("name", "region", "side", "role", "patterns", "x_mm", "y_mm", "z_mm")
+
+
+@dataclass(frozen=True)
+class Marker:
+    """One marker of a layout."""
+
+    name: str
+    region: str
+    side: str
+    role: str
+    patterns: tuple[str, ...]
+    template_mm: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Layout:
+    """A marker layout, in table order (the order every product uses)."""
+
+    name: str
+    markers: tuple[Marker, ...]
+
+    def for_pattern(self, pattern: str) -> Layout:
+        """The markers of one pattern, in layout order."""
+        if pattern not in PATTERNS:
+            raise CorpusError(f"unknown pattern {pattern!r}; expected one of {PATTERNS}")
+        return Layout(self.name, tuple(m for m in self.markers if pattern in m.patterns))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(m.name for m in self.markers)
+
+    def names_with_role(self, *roles: str) -> tuple[str, ...]:
+        """Names of the markers whose role is one of ``roles``, in layout order."""
+        return tuple(m.name for m in self.markers if m.role in roles)
+
+    def template(self, names: tuple[str, ...] | None = None) -> np.ndarray:
+        """Template positions, shape (n_markers, 3), mm, in layout order or ``names``."""
+        by_name = {m.name: m for m in self.markers}
+        chosen = self.names if names is None else names
+        return np.array([by_name[n].template_mm for n in chosen], dtype=np.float64)
+
+    def region_of(self) -> dict[str, str]:
+        return {m.name: m.region for m in self.markers}
+
+
+def read_layout(path: str | Path) -> Layout:
+    """Read and check a layout table; every problem names the file and line."""
+    path = Path(path)
+    rows = read_tsv(path, COLUMNS)
+    markers = []
+    seen: dict[str, str] = {}
+    for row in rows:
+        where = f"line {row['_line']}"
+        name = row["name"]
+        if not name:
+            raise CorpusError("empty marker name", path=path, item=where)
+        if name in seen:
+            raise CorpusError(
+                f"marker {name!r} listed twice (first on line {seen[name]})",
+                path=path,
+                item=where,
+            )
+        seen[name] = row["_line"]
+        for column, allowed in (("role", ROLES), ("side", SIDES), ("region", REGIONS)):
+            if row[column] not in allowed:
+                raise CorpusError(
+                    f"marker {name!r}: {column} {row[column]!r} is not one of "
+                    f"{', '.join(allowed)}",
+                    path=path,
+                    item=where,
+                )
+        patterns = tuple(p for p in row["patterns"].split(",") if p)
+        unknown = [p for p in patterns if p not in PATTERNS]
+        if unknown or not patterns:
+            raise CorpusError(
+                f"marker {name!r}: patterns {row['patterns']!r} must be a comma list of "
+                f"{', '.join(PATTERNS)}",
+                path=path,
+                item=where,
+            )
+        try:
+            xyz = tuple(float(row[c]) for c in ("x_mm", "y_mm", "z_mm"))
+        except ValueError:
+            raise CorpusError(
+                f"marker {name!r}: template position is not numeric", path=path, item=where
+            ) from None
+        markers.append(Marker(name, row["region"], row["side"], row["role"], patterns, xyz))
+    return Layout(path.stem, tuple(markers))
