@@ -31,6 +31,7 @@ COMMANDS = (
     "release",
     "verify",
     "diff",
+    "view",
 )
 
 

@@ -125,6 +125,45 @@ def run_snakemake(workdir: Path, *args: str, timeout: float = 1200):
     )
 
 
+@pytest.fixture(scope="session")
+def sample_build(tmp_path_factory) -> Path:
+    """``snakemake -c2`` on the default config in a scratch copy, once per test run.
+
+    The end-to-end tests, the loader's and the viewer's all read this one build (its
+    ``corpus/<name>-<version>`` release); building it per module would cost minutes
+    each. The committed record is kept out of the copy's ``manifests/`` so that the
+    release writes a fresh one to compare.
+
+    ``CORPUS_SAMPLE_BUILD=DIR`` uses an existing build there instead (a worktree after
+    ``snakemake -c2``) for a quick run of the tests that only read the release; the
+    end-to-end comparison with the record is then only as fresh as that build.
+    """
+    import shutil
+
+    import yaml
+
+    existing = os.environ.get("CORPUS_SAMPLE_BUILD")
+    if existing:
+        return Path(existing)
+
+    cfg = yaml.safe_load((REPO / "config/config.yaml").read_text())
+    release = f"{cfg['corpus']['name']}-{cfg['corpus']['version']}"
+    work = copy_workflow(tmp_path_factory.mktemp("e2e") / "wf")
+    committed = work / "manifests" / release
+    if committed.exists():
+        shutil.rmtree(committed)
+    result = run_snakemake(work, "-c2")
+    assert result.returncode == 0, result.stderr[-4000:]
+    return work
+
+
+@pytest.fixture(scope="session")
+def sample_release(sample_build) -> Path:
+    """The sample build's release directory (``corpus/<name>-<version>``)."""
+    (release,) = (sample_build / "corpus").iterdir()
+    return release
+
+
 def render_test_pattern(frame_index: int) -> np.ndarray:
     """A (480, 720, 3) uint8 RGB test picture that changes with ``frame_index``.
 

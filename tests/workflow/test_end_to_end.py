@@ -18,7 +18,7 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
-from conftest import REPO, copy_workflow, run_snakemake
+from conftest import REPO, run_snakemake
 from corpus_tools.release.manifest import diff_manifests
 
 pytestmark = pytest.mark.slow
@@ -28,18 +28,9 @@ RELEASE = f"{CONFIG['corpus']['name']}-{CONFIG['corpus']['version']}"
 
 
 @pytest.fixture(scope="module")
-def build(tmp_path_factory) -> Path:
-    work = copy_workflow(tmp_path_factory.mktemp("e2e") / "wf")
-    # the committed record is what this build must reproduce: keep it out of the
-    # scratch copy's manifests/ so the release writes a fresh one to compare
-    committed = work / "manifests" / RELEASE
-    if committed.exists():
-        import shutil
-
-        shutil.rmtree(committed)
-    result = run_snakemake(work, "-c2")
-    assert result.returncode == 0, result.stderr[-4000:]
-    return work
+def build(sample_build) -> Path:
+    """The shared sample build (``conftest.sample_build``)."""
+    return sample_build
 
 
 def _truth(build: Path):

@@ -1,0 +1,46 @@
+"""``corpus-tools view RELEASE_DIR --out DIR``: write the viewer pages of a release.
+
+One self-contained HTML page per speaker and pattern (``DIR/<speaker>-<pattern>.html``,
+see :mod:`corpus_tools.viewer`): pick an utterance and see its MP4 with the corpus
+audio, the face mesh animating from its ``.glb`` and the head-frame marker
+trajectories on one time cursor. Open a page in any browser, offline.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``view`` sub-command."""
+    p = subparsers.add_parser(
+        "view",
+        help="write one offline HTML viewer page per speaker and pattern of a release",
+        description=(
+            "Write DIR/<speaker>-<pattern>.html for a release: video with sound, the face "
+            "clip and the marker trajectories on one time cursor, everything embedded."
+        ),
+    )
+    p.add_argument(
+        "release_dir", metavar="RELEASE_DIR", help="<corpus_root>/<name>-<version>"
+    )
+    p.add_argument("--out", required=True, help="directory for the pages")
+    p.add_argument("--speaker", action="append", help="only these speakers (glob; repeat)")
+    p.add_argument("--pattern", action="append", help="only these patterns (glob; repeat)")
+    p.add_argument("--item", action="append", help="only these items (glob; repeat)")
+    p.add_argument("--verify", action="store_true", help="re-hash the release first")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Open the release and write the pages."""
+    from corpus_tools.dataset import open_release
+    from corpus_tools.viewer.page import write_pages
+
+    release = open_release(args.release_dir, verify=args.verify)
+    for path in write_pages(
+        release, args.out, speaker=args.speaker, pattern=args.pattern, item=args.item
+    ):
+        print(path)
+    return 0
