@@ -23,16 +23,17 @@ import soundfile as sf
 from corpus_tools import cli
 from corpus_tools.sample import acoustics
 from corpus_tools.sample.speech import synthesize_item
-from corpus_tools.sync import _core as sync
-from corpus_tools.sync._core import (
+from corpus_tools.sync import (
     ArrayAudio,
     SyncParams,
     SyncRefusedError,
-    _StreamFIR,
-    _Windows,
+    _driver,
+    _gcc,
+    _stream,
     estimate_sync,
     fit_tape_drift,
 )
+from corpus_tools.sync._stream import _StreamFIR, _Windows
 
 RATE = 48000
 OFFSET_BOUND_S = 0.25e-3
@@ -400,7 +401,7 @@ def test_overlap_save_equals_direct_convolution():
     for n_taps, n in ((97, 5000), (241, 40000), (2001, 30011), (241, 241), (97, 100)):
         u = rng.standard_normal(n).astype(np.float32)
         h = rng.standard_normal(n_taps).astype(np.float32)
-        got = sync._conv_valid(u, h)
+        got = _stream._conv_valid(u, h)
         ref = np.convolve(u.astype(np.float64), h.astype(np.float64), "valid")
         assert got.shape == ref.shape
         # float32 FFTs: error relative to the output's scale
@@ -412,14 +413,14 @@ def test_zoom_transform_equals_the_full_inverse_fft():
     from scipy import fft as sfft
 
     n_fft = 97200
-    band = sync._band_bins(n_fft, 48000, (200.0, 4000.0))
+    band = _gcc._band_bins(n_fft, 48000, (200.0, 4000.0))
     rng = np.random.default_rng(3)
     g = np.zeros(n_fft // 2 + 1, complex)
     k = band.stop - band.start
     g[band] = rng.standard_normal(k) + 1j * rng.standard_normal(k)
     ref = sfft.irfft(g, n_fft)
     for n_lags in (3, 1201, 5091, 30000):  # the last one takes the full-transform path
-        got = sync._zoom_irfft(g[band], band, n_fft, n_lags)
+        got = _gcc._zoom_irfft(g[band], band, n_fft, n_lags)
         assert got.shape == (n_lags,)
         assert np.abs(got - ref[:n_lags]).max() <= 1e-12 * np.abs(ref).max()
 
@@ -440,7 +441,7 @@ def test_resampled_dat_segment_lies_on_the_tape():
     tape = ArrayAudio(0.05 * tone(np.arange(20 * RATE, dtype=float)).astype(np.float32))
     for ratio, factor in ((1.0 + 43e-6, 4), (1.0, 4), (1.0 - 80e-6, 1), (1.0, 1)):
         j0, j1 = 5 * RATE + 17, 7 * RATE + 1234
-        seg, start = sync._dat_segment(tape, j0, j1, ratio, factor, RATE, 0)
+        seg, start = _gcc._dat_segment(tape, j0, j1, ratio, factor, RATE, 0)
         assert j0 <= start < j0 + factor * ratio
         pos = start + np.arange(seg.shape[0]) * factor * ratio
         assert pos[-1] < j1 <= pos[-1] + factor * ratio + 1e-9
@@ -456,19 +457,19 @@ def test_envelope_at_the_mid_rate_equals_the_full_rate_one():
     cam = camera_take(source, 3.0, 30.0, 1, snr_db=20.0)
 
     def envelope(mid):
-        env = sync._Envelope(RATE, SyncParams())
+        env = _stream._Envelope(RATE, SyncParams())
         assert (env.down is None) == (not mid)
         for a in range(0, cam.shape[0], 50_000):
             env.feed(cam[a : a + 50_000])
         return env.finish()[0].astype(np.float64)
 
     fast = envelope(True)
-    orig = sync._mid_rate
+    orig = _stream._mid_rate
     try:
-        sync._mid_rate = lambda rate_hz, params: rate_hz
+        _stream._mid_rate = lambda rate_hz, params: rate_hz
         full = envelope(False)
     finally:
-        sync._mid_rate = orig
+        _stream._mid_rate = orig
     assert fast.shape == full.shape
     assert np.sqrt(np.mean((fast - full) ** 2)) <= 1e-3 * np.sqrt(np.mean(full**2))
     c = np.correlate(fast[50:-50], full[45:-45], "valid")
@@ -481,7 +482,7 @@ def test_mid_rate_windows_measure_what_full_rate_windows_do(session, monkeypatch
     source, dat, truth = session
     cam = camera_take(source, 12.34567, 60.0, 7, snr_db=20.0)
     mid = estimate_sync(cam, dat, RATE)
-    monkeypatch.setattr(sync, "_window_factor", lambda rate_hz, params: 1)
+    monkeypatch.setattr(_stream, "_window_factor", lambda rate_hz, params: 1)
     full = estimate_sync(cam, dat, RATE)
     for r in (mid, full):
         e0, e1, ed = errors(r, 12.34567, duration_s=60.0, **truth)
@@ -504,16 +505,16 @@ def test_wide_pass_falls_back_to_all_windows(monkeypatch):
     )
     cam = camera_take(source, 10.0, 140.0, 2, snr_db=20.0)
     measured = []
-    orig = sync._measure_windows
+    orig = _driver._measure_windows
 
     def spy(video, source, rate_hz, model, keys, *args):
         measured.append(len(keys))
         return orig(video, source, rate_hz, model, keys, *args)
 
-    monkeypatch.setattr(sync, "_measure_windows", spy)
+    monkeypatch.setattr(_driver, "_measure_windows", spy)
     r = estimate_sync(cam, dat, RATE, params=SyncParams(min_windows=12))
     n = len(r.window_times_s)
-    assert measured == [len(range(0, n, -(-n // sync._PASS1_WINDOWS))), n, n]
+    assert measured == [len(range(0, n, -(-n // _driver._PASS1_WINDOWS))), n, n]
     assert r.windows_used >= 12
     e0, e1, ed = errors(r, 10.0, duration_s=140.0, **truth)
     assert max(abs(e0), abs(e1)) <= OFFSET_BOUND_S

@@ -1,0 +1,203 @@
+"""Parameters, result and refusal of the sync (read :class:`SyncParams` first).
+
+The clock model shared by every part: ``t_dat = offset + (1 + drift) * t_video``
+(:class:`_Model`, measured camera lags) and the reported :class:`SyncResult` (picture
+instants). A fit the data cannot support raises :class:`SyncRefusedError`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from corpus_tools.errors import CorpusError
+
+BLOCK_FRAMES = 1 << 18
+_COARSE_TOL_S = 5e-3  # assumed accuracy of a checked coarse segment lag (s)
+_SUBWINDOWS = 4  # sub-windows per window in the drift-scanned candidate check
+_PASS1_WINDOWS = 64  # windows (spread along the take) measured by the wide first pass
+
+
+@dataclass(frozen=True)
+class SyncParams:
+    """Parameters of :func:`estimate_sync` (units in the names).
+
+    Attributes
+    ----------
+    window_s, hop_s
+        Length of the correlation windows and their initial spacing (s). The hop doubles
+        (dropping every other window) whenever a take would need more than
+        ``max_windows`` windows, which bounds memory for any take length.
+    max_windows
+        Most windows kept for one take.
+    band_hz
+        Band (Hz) the GCC-PHAT weighting keeps; outside it the camera mic hears little
+        but noise. Edges are raised-cosine tapered.
+    phat_beta
+        Exponent of the PHAT whitening (1 = full PHAT; lower keeps some of the spectrum).
+    coarse_rate_hz, coarse_cutoff_hz
+        Rate (Hz) of the decimated envelope of the coarse pass (must divide the audio
+        rate) and its low-pass cut-off (Hz).
+    coarse_segment_s, coarse_segments
+        Length (s) and most number of the take's segments located on the whole tape.
+    coarse_candidates, verify_windows
+        Envelope-correlation peaks per segment checked by waveform correlation, and the
+        number of (loudest nearby) windows that check them.
+    min_verify_psr
+        Least peak-to-sidelobe ratio of that check (coherent over the windows, scanned
+        over drift) for a candidate position on the tape to count.
+    min_coarse_psr
+        Least ratio of the best coarse candidate's verification score to the runner-up's
+        (below it the position on the tape is ambiguous).
+    max_drift_ppm
+        Largest plausible clock drift (ppm); a fit beyond it is refused.
+    min_window_psr
+        Least ratio of a window's peak to its highest sidelobe (1 ms away or more) for the
+        window to count as confident.
+    outlier_k, outlier_floor_ms
+        A confident window is an outlier when its residual exceeds ``outlier_k`` robust
+        standard deviations and ``outlier_floor_ms``.
+    min_windows
+        Fewest windows the fit must use.
+    min_inlier_fraction
+        Fewest fraction of the confident windows that must lie on the fitted line.
+    max_residual_ms
+        Largest residual RMS (ms) of the used windows.
+    max_outside_s
+        How much of the take (s) may lie outside the tape (before its start or after its
+        end) before the tape is said not to contain the take.
+    acoustic_delay_s
+        Camera-mic delay behind the DAT mics (s), see the module docstring for its sign.
+    dat_channel
+        DAT channel used (0 = overhead cardioid); ``None`` averages all channels.
+    """
+
+    window_s: float = 2.0
+    hop_s: float = 1.0
+    max_windows: int = 512
+    band_hz: tuple[float, float] = (200.0, 4000.0)
+    phat_beta: float = 1.0
+    coarse_rate_hz: int = 1000
+    coarse_cutoff_hz: float = 80.0
+    coarse_segment_s: float = 20.0
+    coarse_segments: int = 3
+    coarse_candidates: int = 5
+    verify_windows: int = 6
+    min_verify_psr: float = 1.6
+    min_coarse_psr: float = 1.5
+    max_drift_ppm: float = 300.0
+    min_window_psr: float = 2.0
+    outlier_k: float = 4.0
+    outlier_floor_ms: float = 0.05
+    min_windows: int = 4
+    min_inlier_fraction: float = 0.5
+    max_residual_ms: float = 0.5
+    max_outside_s: float = 0.0
+    acoustic_delay_s: float = 0.0
+    dat_channel: int | None = 0
+
+    def __post_init__(self) -> None:
+        if not (self.window_s > 0 and self.hop_s > 0):
+            raise ValueError("window_s and hop_s must be positive")
+        if not 0 < self.band_hz[0] < self.band_hz[1]:
+            raise ValueError(f"band_hz must be increasing and positive, got {self.band_hz}")
+        if self.min_windows < 2 or self.max_windows < self.min_windows:
+            raise ValueError("need 2 <= min_windows <= max_windows")
+
+
+@dataclass(frozen=True)
+class SyncResult:
+    """Offset and drift of a DAT tape against one take's video clock.
+
+    ``t_dat = offset_s + (1 + drift_ppm * 1e-6) * t_video`` (s), ``t_video`` from the
+    take's first frame, ``t_dat`` from the tape's first sample.
+
+    Attributes
+    ----------
+    take, dat
+        Names of the take and the tape.
+    offset_s, offset_se_s
+        DAT time of the take's first DV frame (picture instant) and its standard error.
+    drift_ppm, drift_se_ppm
+        DAT clock rate error against the video clock and its standard error (ppm).
+        Standard errors come from the used windows' scatter, allow for overlapping
+        windows, and are widened for few windows (Student's t) so that +-3 of them is a
+        99.7 % interval.
+    residual_rms_ms
+        RMS of the used windows' lags about the fitted line (ms).
+    windows_used, windows_rejected
+        Windows in the fit, and windows left out (not confident, outliers, off the tape).
+    confidence
+        Median peak-to-sidelobe ratio of the used windows.
+    coarse_psr
+        Peak-to-sidelobe ratio of the waveform check of the take's position on the tape
+        (best coarse segment).
+    coarse_lag_s
+        Coarse lag ``t_dat - t_video`` (s) at the take's start, from the coarse pass.
+    window_times_s, window_lags_s, window_psr, window_used
+        Per window: video time of its centre (s), measured lag ``t_dat - t_video`` (s),
+        peak-to-sidelobe ratio, and whether the fit used it.
+    video_duration_s, dat_duration_s
+        Lengths of the take's audio and of the tape (s).
+    acoustic_delay_s
+        The acoustic delay that was applied to ``offset_s``.
+    polarity
+        +1, or -1 when one recorder's polarity is inverted.
+    """
+
+    take: str
+    dat: str
+    offset_s: float
+    drift_ppm: float
+    offset_se_s: float
+    drift_se_ppm: float
+    residual_rms_ms: float
+    windows_used: int
+    windows_rejected: int
+    confidence: float
+    coarse_psr: float
+    coarse_lag_s: float
+    window_times_s: tuple[float, ...]
+    window_lags_s: tuple[float, ...]
+    window_psr: tuple[float, ...]
+    window_used: tuple[bool, ...]
+    video_duration_s: float
+    dat_duration_s: float
+    acoustic_delay_s: float = 0.0
+    polarity: int = 1
+
+    def dat_time_s(self, t_video_s: float) -> float:
+        """DAT time (s) of video time ``t_video_s`` (s from the take's first frame)."""
+        return self.offset_s + (1.0 + self.drift_ppm * 1e-6) * t_video_s
+
+    def to_json_dict(self) -> dict[str, object]:
+        """A JSON-ready dict: tuples as lists, non-finite floats (unmeasured) as None."""
+
+        def clean(v: object) -> object:
+            if isinstance(v, float) and not math.isfinite(v):
+                return None
+            return v
+
+        d = asdict(self)
+        for k, v in d.items():
+            d[k] = [clean(x) for x in v] if isinstance(v, tuple) else clean(v)
+        return d
+
+
+class SyncRefusedError(CorpusError):
+    """The data cannot support a fit: the message says why and names take and tape."""
+
+
+@dataclass(frozen=True)
+class _Model:
+    offset: float  # measured lag t_dat - t_video at t_video = 0 (s)
+    drift: float  # dimensionless
+
+    def dat_time(self, t: float | np.ndarray) -> float | np.ndarray:
+        return self.offset + (1.0 + self.drift) * t
+
+
+def _refuse(msg: str, take: str, dat_name: str) -> SyncRefusedError:
+    return SyncRefusedError(msg, item=f"take {take!r} against DAT tape {dat_name!r}")
