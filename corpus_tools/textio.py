@@ -1,7 +1,12 @@
 """Read the project's tab-separated tables with line-numbered error messages.
 
-Config tables (inventory, layouts, cut lists) are edited by hand, so a problem must be
-reported as ``file: line N: what is wrong``. Line numbers count the header as line 1.
+Config tables (inventory, layouts, cut lists) are edited by hand or saved by a
+spreadsheet, so :func:`read_tsv` accepts what those tools write (UTF-8 with or without a
+byte-order mark, LF or CRLF line ends, spaces around a cell) and reports anything else as
+``file: line N, column C: what is wrong``. Lines are counted as an editor counts them: the
+first line of the file is line 1 and blank or comment lines count too. The workflow's
+parse-time reading (``workflow/rules/common.smk``) uses the same function, so a table is
+read the same way with and without Snakemake.
 """
 
 from __future__ import annotations
@@ -13,25 +18,75 @@ from pathlib import Path
 from corpus_tools.errors import CorpusError
 
 
-def read_tsv(path: str | Path, required: Sequence[str]) -> list[dict[str, str]]:
-    """Return the rows of a TSV as dicts, each with its ``_line`` number.
+def _decode(path: Path, data: bytes) -> str:
+    """UTF-8 text of ``data`` without a leading byte-order mark; refuse other encodings."""
+    if data.startswith(b"\xef\xbb\xbf"):
+        data = data[3:]
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line_start = data.rfind(b"\n", 0, exc.start) + 1
+        line = data.count(b"\n", 0, exc.start) + 1
+        column = len(data[line_start : exc.start].decode("utf-8", "replace")) + 1
+        raise CorpusError(
+            f"byte 0x{data[exc.start]:02x} is not UTF-8 text (save the table as UTF-8)",
+            path=path,
+            item=f"line {line}, column {column}",
+        ) from None
 
-    Refuses a missing file, missing columns, and rows with the wrong number of fields.
-    Blank lines and lines starting with ``#`` are skipped.
+
+def read_lines(path: str | Path) -> list[tuple[int, str]]:
+    """The lines of a text table as ``(line number, text)``, numbered as in an editor.
+
+    ``\\r\\n`` and ``\\n`` end a line; a carriage return anywhere else, or a NUL byte, is
+    refused with its line and column (a binary file or a table from a classic Mac).
     """
     path = Path(path)
+    if path.is_dir():
+        raise CorpusError("is a directory, expected a table", path=path)
     if not path.is_file():
         raise CorpusError("file not found", path=path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise CorpusError(f"not a UTF-8 text table ({exc.reason})", path=path) from None
-    lines = [(n, ln) for n, ln in enumerate(text.splitlines(), 1)]
-    lines = [(n, ln) for n, ln in lines if ln.strip() and not ln.startswith("#")]
+        data = path.read_bytes()
+    except OSError as exc:
+        raise CorpusError(f"cannot read the table: {exc.strerror}", path=path) from None
+    text = _decode(path, data)
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    out = []
+    for number, line in enumerate(lines, 1):
+        if line.endswith("\r"):
+            line = line[:-1]
+        for char, what in (("\r", "a carriage return"), ("\x00", "a NUL byte")):
+            if char in line:
+                raise CorpusError(
+                    f"{what} inside the line (not a text table?)",
+                    path=path,
+                    item=f"line {number}, column {line.index(char) + 1}",
+                )
+        out.append((number, line))
+    return out
+
+
+def _fields(line: str) -> list[str]:
+    return next(csv.reader([line], delimiter="\t"))
+
+
+def read_tsv(path: str | Path, required: Sequence[str]) -> list[dict[str, str]]:
+    """Return the rows of a TSV as dicts, each with its ``_line`` number.
+
+    Cells and header names are stripped of surrounding spaces. Refuses a missing file,
+    missing columns, and rows with the wrong number of fields (naming the line and the
+    first column too many or too few). Blank lines and lines starting with ``#`` are
+    skipped, but counted.
+    """
+    path = Path(path)
+    lines = [(n, ln) for n, ln in read_lines(path) if ln.strip() and not ln.startswith("#")]
     if not lines:
         raise CorpusError("empty table: expected a header line", path=path)
     header_no, header_line = lines[0]
-    header = next(csv.reader([header_line], delimiter="\t"))
+    header = [h.strip() for h in _fields(header_line)]
     missing = [c for c in required if c not in header]
     if missing:
         raise CorpusError(
@@ -41,14 +96,20 @@ def read_tsv(path: str | Path, required: Sequence[str]) -> list[dict[str, str]]:
         )
     rows = []
     for number, line in lines[1:]:
-        fields = next(csv.reader([line], delimiter="\t"))
+        fields = _fields(line)
         if len(fields) != len(header):
+            column = min(len(fields), len(header)) + 1
             raise CorpusError(
                 f"{len(fields)} fields, expected {len(header)} ({', '.join(header)})",
                 path=path,
-                item=f"line {number}",
+                item=f"line {number}, column {column}",
             )
         row = {k: v.strip() for k, v in zip(header, fields, strict=True)}
         row["_line"] = str(number)
         rows.append(row)
     return rows
+
+
+def column_of(row: dict[str, str], name: str) -> int:
+    """1-based column of ``name`` in a row from :func:`read_tsv` (for error messages)."""
+    return [k for k in row if k != "_line"].index(name) + 1

@@ -15,7 +15,10 @@ per-utterance records that become ``data/utterances.parquet``. Outputs:
     edited a staging file *in place* would change the release too; ``corpus-tools verify``
     detects that. Payload files are made readable by all (as the umask allows): the
     stages' ``mkstemp`` files are 0600. A build killed by a signal can leave its
-    ``.part`` directory behind; it is never mistaken for a release and can be deleted.
+    ``.part`` directory behind; it is never mistaken for a release, and the next release
+    of the same name deletes it. Temporary files of killed stage jobs in staging
+    (:func:`corpus_tools.atomic.is_temp_name`) are left out of the payload and deleted;
+    any other hidden file in staging is refused.
 ``manifests/<name>-<version>/``
     The version record, committed to git: ``manifest-sha256.txt`` (byte-identical to the
     release's) and ``version.json`` (counts and hashes per subtree, the root hash, tool
@@ -55,7 +58,7 @@ from typing import Any, Literal
 import pyarrow as pa
 
 from corpus_tools import __version__
-from corpus_tools.atomic import write_text_atomic
+from corpus_tools.atomic import is_temp_name, remove_stale_temps, write_text_atomic
 from corpus_tools.errors import CorpusError
 from corpus_tools.release.bag import (
     BAG_INFO_NAME,
@@ -164,6 +167,10 @@ class ReleaseResult:
         (links failed part-way, e.g. on a cross-device file); None otherwise.
     record_diff
         Check mode: the difference from the committed record (None when it matches).
+    stale_temps
+        Staging paths of temporary files left by killed writers
+        (:func:`corpus_tools.atomic.is_temp_name`): removed (release and record modes) or
+        ignored (check mode); never part of the payload.
     """
 
     name: str
@@ -178,6 +185,7 @@ class ReleaseResult:
     subtrees: Mapping[str, SubtreeSummary] = field(default_factory=dict)
     transfer: str | None = None
     record_diff: ManifestDiff | None = None
+    stale_temps: tuple[str, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (a receipt for a workflow rule); paths as strings."""
@@ -207,6 +215,11 @@ class ReleaseResult:
             f"{self.n_utterances} utterances, {len(self.subtrees)} subtrees",
             f"root sha256 {self.root_sha256}",
         ]
+        if self.stale_temps:
+            lines.append(
+                f"{len(self.stale_temps)} temporary file(s) of killed jobs left out of "
+                f"staging, e.g. {self.stale_temps[0]}"
+            )
         if self.record_diff is not None:
             lines.append(self.record_diff.summary())
         return "\n".join(lines)
@@ -356,10 +369,22 @@ def _content(
     )
 
 
-def _staging_files(staging: Path) -> list[str]:
+def _staging_files(staging: Path, *, remove_temps: bool) -> tuple[list[str], list[str]]:
+    """Payload files of staging, and the temporary files of killed writers in it.
+
+    A job killed by SIGKILL leaves its :func:`~corpus_tools.atomic.atomic_path` temporary
+    file behind (``.<name>.<random>.part``); the take job re-run by Snakemake writes the
+    real file, and the leftover is dropped here (deleted unless ``remove_temps`` is
+    false) instead of refusing the release. Any other hidden file is still refused.
+    """
     if not staging.is_dir():
         raise CorpusError("staging directory does not exist", path=staging)
-    rels = list_files(staging)
+    rels, stale = [], []
+    for rel in list_files(staging):
+        (stale if is_temp_name(rel.rsplit("/", 1)[-1]) else rels).append(rel)
+    if remove_temps:
+        for rel in stale:
+            (staging / rel).unlink(missing_ok=True)
     for rel in rels:
         check_payload_path(rel, where=staging)
     if INDEX_NAME in rels:
@@ -370,7 +395,7 @@ def _staging_files(staging: Path) -> list[str]:
         )
     if not rels:
         raise CorpusError("staging directory holds no files", path=staging)
-    return rels
+    return rels, stale
 
 
 _CORE_PATHS = ("video_path", "audio_path", "mocap_path")
@@ -411,6 +436,18 @@ def _check_payload_complete(table: Any, staging: Path) -> None:
                 "workflow: ask for the missing file as a target, with `all`)",
                 path=staging / rel,
             )
+
+
+def _remove_stale_temp_dirs(root_dir: Path, release_name: str) -> None:
+    """Delete ``.<release>.<12 hex>.part`` directories left by a killed release.
+
+    Only this release's own pattern: one release job runs at a time (the workflow's lock),
+    so such a directory belongs to a dead process.
+    """
+    pattern = re.compile(rf"^\.{re.escape(release_name)}\.[0-9a-f]{{12}}\.part$")
+    for entry in root_dir.iterdir():
+        if pattern.match(entry.name) and entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
 
 
 def _make_temp_dir(root_dir: Path, release_name: str) -> Path:
@@ -532,6 +569,8 @@ def _write_record(record_dir: Path, content: _Content) -> None:
         MANIFEST_NAME: format_manifest(content.entries),
         VERSION_RECORD_NAME: content.version_json,
     }
+    if record_dir.is_dir():
+        remove_stale_temps(record_dir)  # of a release killed while writing the record
     for fname, text in texts.items():
         path = record_dir / fname
         if not path.is_file() or path.read_text("utf-8") != text:
@@ -600,7 +639,7 @@ def assemble_release(
     if mode not in ("release", "record", "check"):
         raise CorpusError(f"unknown mode {mode!r}: release, record or check")
     staging = Path(staging_dir)
-    rels = _staging_files(staging)
+    rels, stale = _staging_files(staging, remove_temps=mode != "check")
     records = list(records)
     if not records:
         raise CorpusError("no utterance records given: the index would be empty")
@@ -637,7 +676,8 @@ def assemble_release(
             status = "recorded"
         cache.save()
         return _result(name, version, status, None, record_dir, content, table, None,
-                       None if diff is None or diff.identical else diff)  # fmt: skip
+                       None if diff is None or diff.identical else diff,
+                       stale)  # fmt: skip
 
     if corpus_root is None:
         raise CorpusError("release mode needs a corpus root directory")
@@ -646,6 +686,7 @@ def assemble_release(
     target = root_dir / release_name
     if target.resolve().is_relative_to(staging.resolve()):
         raise CorpusError("the release directory must not lie inside staging", path=target)
+    _remove_stale_temp_dirs(root_dir, release_name)
     tmp = _make_temp_dir(root_dir, release_name)
     try:
         transfer = _populate(staging, rels, tmp / "data")
@@ -672,7 +713,9 @@ def assemble_release(
             shutil.rmtree(tmp)
     _write_record(record_dir, content)
     cache.save()
-    return _result(name, version, status, target, record_dir, content, table, how, None)
+    return _result(
+        name, version, status, target, record_dir, content, table, how, None, stale
+    )
 
 
 def _result(
@@ -685,6 +728,7 @@ def _result(
     table: pa.Table,
     transfer: str | None,
     diff: ManifestDiff | None,
+    stale: Sequence[str] = (),
 ) -> ReleaseResult:
     return ReleaseResult(
         name=name,
@@ -699,4 +743,5 @@ def _result(
         subtrees=content.subtrees,
         transfer=transfer,
         record_diff=diff,
+        stale_temps=tuple(stale),
     )

@@ -63,6 +63,7 @@ import pyarrow.parquet as pq
 
 from corpus_tools.atomic import atomic_path
 from corpus_tools.errors import CorpusError
+from corpus_tools.textio import read_lines
 
 INDEX_NAME = "utterances.parquet"
 """File name of the index, directly in the payload ``data/``."""
@@ -185,14 +186,9 @@ def load_texts(path: str | os.PathLike[str]) -> dict[str, str]:
     by the user. Blank lines are skipped; a line without a tab, an empty id or an id given
     twice is refused with its line number.
     """
-    try:
-        lines = Path(path).read_text(encoding="utf-8").splitlines()
-    except OSError as exc:
-        raise CorpusError(f"cannot read texts file: {exc.strerror}", path=path) from exc
-    except UnicodeDecodeError as exc:
-        raise CorpusError(f"texts file is not UTF-8: {exc}", path=path) from exc
     texts: dict[str, str] = {}
-    for lineno, line in enumerate(lines, start=1):
+    # UTF-8 with or without BOM, LF or CRLF; lines numbered as in an editor
+    for lineno, line in read_lines(path):
         if not line.strip():
             continue
         if "\t" not in line:

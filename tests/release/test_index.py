@@ -149,6 +149,14 @@ def test_load_texts(tmp_path):
         "item_id\ttext\na01\tあらゆる現実を\n\nw001\tさかな\tx\n", encoding="utf-8"
     )
     assert load_texts(path) == {"a01": "あらゆる現実を", "w001": "さかな\tx"}
+    # as a spreadsheet saves it: BOM, CRLF, spaces around cells
+    path.write_bytes(
+        "\ufeffitem_id\ttext\r\na01 \t あらゆる現実を \r\n\r\nw001\tさかな\tx\r\n".encode()
+    )
+    assert load_texts(path) == {"a01": "あらゆる現実を", "w001": "さかな\tx"}
+    path.write_bytes(b"item_id\ttext\n\na01\t\xff\n")
+    with pytest.raises(CorpusError, match=r"line 3, column 5: byte 0xff is not UTF-8"):
+        load_texts(path)
     path.write_text("a01\tone\na01\ttwo\n")
     with pytest.raises(CorpusError, match="line 2: item 'a01' given twice"):
         load_texts(path)

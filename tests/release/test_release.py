@@ -473,3 +473,50 @@ def test_release_refuses_a_payload_file_deleted_from_staging(tmp_path):
     lost.write_bytes(b"back")
     with pytest.raises(CorpusError, match=r"M02-forehead-a01 has no audio \.wav"):
         build(tmp_path, staging, records)
+
+
+def _leave_temp(target: Path, data: bytes) -> Path:
+    """A temporary file named exactly as atomic_path names it, as a SIGKILL leaves it."""
+    import tempfile
+
+    fd, name = tempfile.mkstemp(
+        prefix=f".{target.name}.", suffix=".part", dir=target.parent
+    )
+    os.write(fd, data)
+    os.close(fd)
+    return Path(name)
+
+
+def test_temp_files_of_killed_jobs_never_wedge_the_release(tmp_path):
+    """A killed writer's `.x.<random>.part` in staging, a killed release's `.part`
+    directory and record temp: the next release drops them and is the same release;
+    a foreign hidden file is still refused."""
+    staging, records = make_staging(tmp_path)
+    clean = build(tmp_path / "clean", staging, records)
+    audio = staging / "F01" / "full" / "audio"
+    leftover = _leave_temp(audio / "a01.wav", b"half-written")
+    checked = build(tmp_path / "clean", staging, records, mode="check", corpus_root=None)
+    assert checked.status == "matches" and leftover.exists()  # check mode writes nothing
+    root = tmp_path / "corpus"
+    root.mkdir()
+    dead_release = root / ".avcorpus-1.0.0.0123456789ab.part"
+    (dead_release / "data").mkdir(parents=True)
+    record_dir = tmp_path / "manifests" / "avcorpus-1.0.0"
+    record_dir.mkdir(parents=True)
+    dead_record = _leave_temp(record_dir / "version.json", b"{")
+    res = build(tmp_path, staging, records)
+    assert res.status == "created" and res.root_sha256 == clean.root_sha256
+    assert (res.release_dir / "manifest-sha256.txt").read_bytes() == (
+        clean.release_dir / "manifest-sha256.txt"
+    ).read_bytes()
+    assert res.stale_temps == (leftover.relative_to(staging).as_posix(),)
+    assert "temporary file(s) of killed jobs" in res.summary()
+    assert not leftover.exists() and not dead_release.exists() and not dead_record.exists()
+    assert sorted(p.name for p in root.iterdir()) == ["avcorpus-1.0.0"]
+    assert verify_release(res.release_dir).ok
+    for foreign in (".DS_Store", "._a01.wav", ".a01.wav.x1y2.part"):
+        (audio / foreign).write_bytes(b"x")
+        with pytest.raises(CorpusError, match="hidden or temporary") as info:
+            build(tmp_path / "again", staging, records)
+        assert foreign in str(info.value)
+        (audio / foreign).unlink()

@@ -1,54 +1,91 @@
 # Helpers shared by all stages: config validation, the session's takes and items,
 # and the paths every stage agrees on. Only config tables are read here (parse time
 # stays cheap: a cluster executor re-parses this file for every job).
-import csv
+#
+# Every path that reaches a shell command is quoted there ({input:q}, {params.x:q});
+# optional flags are built here, already quoted, by flag(). Every file a job reads is
+# one of its inputs (the layout, inventory, texts, face mesh and placement too), so an
+# edit to it re-runs the jobs that read it.
+import shlex
+import sys
 from pathlib import Path
 
 import yaml
 from snakemake.utils import validate
 
+from corpus_tools.errors import CorpusError
+from corpus_tools.textio import column_of, read_tsv
+
 validate(config, "../schemas/config.schema.yaml")
 
 
-def _read_rows(path, schema):
-    """Rows of a TSV as dicts, each validated against a JSON schema (one row record).
+def _refuse(message):
+    """Stop at parse time with one line (no traceback): bad config or table."""
+    print(f"error: {message}", file=sys.stderr)
+    raise SystemExit(1)
 
-    One compiled validator per table: snakemake.utils.validate re-reads the schema on
-    every call (about 3 ms a row, seconds for an 875-item cut list at every parse).
+
+def _validator(schema):
+    """One compiled JSON-schema validator per table schema.
+
+    snakemake.utils.validate re-reads the schema on every call (about 3 ms a row,
+    seconds for an 875-item cut list at every parse).
     """
     import jsonschema
 
     with open(
         workflow.current_basedir.join(schema).get_path_or_uri(secret_free=True)
     ) as f:
-        validator = jsonschema.Draft202012Validator(yaml.safe_load(f))
-    with open(path, newline="", encoding="utf-8") as handle:
-        rows = [
-            row
-            for row in csv.DictReader(handle, delimiter="\t")
-            if any((v or "").strip() for v in row.values())
-        ]
-    for number, row in enumerate(rows, start=2):
-        error = jsonschema.exceptions.best_match(validator.iter_errors(row))
+        return jsonschema.Draft202012Validator(yaml.safe_load(f))
+
+
+def _read_rows(path, schema, required=()):
+    """Rows of a TSV (corpus_tools.textio: BOM, CRLF and spaces in cells accepted),
+    each validated against a JSON schema of one row; an error names file, line, column.
+    """
+    import jsonschema
+
+    validator = _validator(schema)
+    rows = read_tsv(path, required)
+    for row in rows:
+        fields = {k: v for k, v in row.items() if k != "_line"}
+        error = jsonschema.exceptions.best_match(validator.iter_errors(fields))
         if error is not None:
-            raise ValueError(f"{path}: line {number}: {error.message}")
+            where = f"line {row['_line']}"
+            if error.path and error.path[0] in fields:
+                name = error.path[0]
+                where += f", column {column_of(row, name)} ({name})"
+            raise CorpusError(error.message, path=path, item=where)
     return rows
 
 
 def _load_speaker(speaker_id):
     path = Path("config/speakers") / f"{speaker_id}.yaml"
     if not path.is_file():
-        raise ValueError(
-            f"config/config.yaml: speaker {speaker_id!r} is listed but {path} does not exist"
+        raise CorpusError(
+            f"speaker {speaker_id!r} is listed but {path} does not exist",
+            path="config/config.yaml",
         )
-    with open(path, encoding="utf-8") as handle:
+    with open(path, encoding="utf-8-sig") as handle:
         spk = yaml.safe_load(handle)
     try:
         validate(spk, "../schemas/speaker.schema.yaml")
     except Exception as exc:
-        raise ValueError(f"{path}: {exc}") from None
+        raise CorpusError(" ".join(str(exc).split()), path=path) from None
     if spk["id"] != speaker_id:
-        raise ValueError(f"{path}: id {spk['id']!r} differs from the file name")
+        raise CorpusError(f"id {spk['id']!r} differs from the file name", path=path)
+    raw = Path(spk["raw"])
+    if "sample" not in spk:
+        if not raw.is_dir():
+            what = "is not a directory" if raw.exists() else "does not exist"
+            raise CorpusError(f"raw: {spk['raw']} {what}", path=path)
+        for pattern in spk["patterns"]:
+            if not (raw / pattern).is_dir():
+                raise CorpusError(
+                    f"raw: {spk['raw']} has no {pattern}/ directory (patterns: "
+                    f"{', '.join(spk['patterns'])})",
+                    path=path,
+                )
     return spk
 
 
@@ -65,26 +102,70 @@ def _tables_dir(spk, pattern):
     return Path("config/sample") / spk["id"] / pattern
 
 
-SPEAKERS = {sid: _load_speaker(sid) for sid in config["speakers"]}
+def _load_session():
+    """SESSION[speaker][pattern][take] = {"dv", "c3d", "dat", "items", "cuts"}."""
+    session = {}
+    for sid, spk in SPEAKERS.items():
+        session[sid] = {}
+        for pattern in spk["patterns"]:
+            tables = _tables_dir(spk, pattern)
+            takes = {}
+            for row in _read_rows(
+                tables / "takes.tsv", "../schemas/takes.schema.yaml", ("take",)
+            ):
+                if row["take"] in takes:
+                    raise CorpusError(
+                        f"take {row['take']} is listed twice (first on line "
+                        f"{takes[row['take']]['_line']})",
+                        path=tables / "takes.tsv",
+                        item=f"line {row['_line']}",
+                    )
+                takes[row["take"]] = {**row, "items": [], "cuts": []}
+            for row in _read_rows(
+                tables / "cuts.tsv", "../schemas/cuts.schema.yaml", ("item_id",)
+            ):
+                if row["take"] in takes:
+                    takes[row["take"]]["items"].append(row["item_id"])
+                    takes[row["take"]]["cuts"].append(
+                        f"{row['item_id']} {row['tc_in']} {row['tc_out']}"
+                    )
+                # a cut naming an unknown take is reported, with its line, by the plan job
+            session[sid][pattern] = takes
+    return session
 
-# SESSION[speaker][pattern][take] = {"dv", "c3d", "dat", "items": [...]}
-SESSION = {}
-for _sid, _spk in SPEAKERS.items():
-    SESSION[_sid] = {}
-    for _pat in _spk["patterns"]:
-        _dir = _tables_dir(_spk, _pat)
-        _takes = {
-            row["take"]: {**row, "items": [], "cuts": []}
-            for row in _read_rows(_dir / "takes.tsv", "../schemas/takes.schema.yaml")
-        }
-        for _row in _read_rows(_dir / "cuts.tsv", "../schemas/cuts.schema.yaml"):
-            if _row["take"] in _takes:
-                _takes[_row["take"]]["items"].append(_row["item_id"])
-                _takes[_row["take"]]["cuts"].append(
-                    f"{_row['item_id']} {_row['tc_in']} {_row['tc_out']}"
-                )
-            # a cut naming an unknown take is reported, with its line, by the plan job
-        SESSION[_sid][_pat] = _takes
+
+def _load_tables():
+    """The layouts (validated; the jobs read them again) and the inventory rows."""
+    layouts = {spk["layout"] for spk in SPEAKERS.values()}
+    for layout in sorted(layouts):
+        _read_rows(layout, "../schemas/layout.schema.yaml", ("name",))
+    return {
+        row["item_id"]: f"{row['item_id']} {row['category']} {row['subset']}"
+        for row in _read_rows(
+            config["inventory"], "../schemas/inventory.schema.yaml", ("item_id",)
+        )
+    }
+
+
+try:
+    SPEAKERS = {sid: _load_speaker(sid) for sid in config["speakers"]}
+    SESSION = _load_session()
+    INVENTORY = _load_tables()
+except CorpusError as exc:
+    _refuse(exc)
+
+
+def flag(name, value):
+    """``--name 'value'`` for an optional flag (quoted), or "" when there is no value.
+
+    ``value`` may be an input list of at most one file (an optional input).
+    """
+    if isinstance(value, (list, tuple)):
+        value = value[0] if len(value) else None
+    if value is None or value == "":
+        return ""
+    return f"{name} {shlex.quote(str(value))}"
+
 
 TAKES = [
     (sid, pattern, take)
@@ -107,6 +188,14 @@ def raw_file(speaker, pattern, take, kind):
 
 def take_items(speaker, pattern, take):
     return SESSION[speaker][pattern][take]["items"]
+
+
+def take_inventory(speaker, pattern, take):
+    """The inventory rows of the take's items as one string (a param of its segment
+    job: an inventory edit re-runs the takes whose items it changes, and the plan)."""
+    return ", ".join(
+        INVENTORY.get(item, f"{item} -") for item in take_items(speaker, pattern, take)
+    )
 
 
 def take_cuts(speaker, pattern, take):

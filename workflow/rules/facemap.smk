@@ -6,6 +6,7 @@ rule facemap_figure:
     input:
         mesh=lambda w: face_model(w.speaker)["mesh"],
         placement=lambda w: face_model(w.speaker)["placement"],
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     output:
         report(
             "results/{speaker}/{pattern}/facemap_assignment.png",
@@ -21,12 +22,10 @@ rule facemap_figure:
     resources:
         mem_mb=1000,
         runtime=10,
-    params:
-        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     shell:
-        "corpus-tools facemap --mesh {input.mesh} --placement {input.placement}"
-        " --layout {params.layout} --pattern {wildcards.pattern}"
-        " --figure {output} > {log} 2>&1"
+        "corpus-tools facemap --mesh {input.mesh:q} --placement {input.placement:q}"
+        " --layout {input.layout:q} --pattern {wildcards.pattern:q}"
+        " --figure {output:q} > {log:q} 2>&1"
 
 
 for _sid, _pat, _take in TAKES:
@@ -41,6 +40,7 @@ for _sid, _pat, _take in TAKES:
             markers=item_files(_sid, _pat, _take, "markers", "parquet"),
             mesh=face_model(_sid)["mesh"],
             placement=face_model(_sid)["placement"],
+            layout=SPEAKERS[_sid]["layout"],
         output:
             motion=item_files(_sid, _pat, _take, "face", "parquet"),
             glb=item_files(_sid, _pat, _take, "face", "glb"),
@@ -56,14 +56,14 @@ for _sid, _pat, _take in TAKES:
             mem_mb=1200,
             runtime=60,
         params:
-            layout=SPEAKERS[_sid]["layout"],
             pattern=_pat,
             out=lambda w, output: Path(output.motion[0]).parent,
             max_error=config["facemap"]["max_error_mm"],
             max_components=config["facemap"]["max_components"],
         shell:
-            "corpus-tools facemap --mesh {input.mesh} --placement {input.placement}"
-            " --layout {params.layout} --pattern {params.pattern}"
-            " --reference {input.reference} --face-dir {params.out}"
+            "corpus-tools facemap --mesh {input.mesh:q} --placement {input.placement:q}"
+            " --layout {input.layout:q} --pattern {params.pattern:q}"
+            " --reference {input.reference:q} --face-dir {params.out:q}"
             " --max-error-mm {params.max_error} --max-components {params.max_components}"
-            " --jobs {threads} --summary {output.records} {input.markers} > {log} 2>&1"
+            " --jobs {threads} --summary {output.records:q} {input.markers:q}"
+            " > {log:q} 2>&1"

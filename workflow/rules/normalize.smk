@@ -7,6 +7,7 @@ rule reference:
             raw_file(w.speaker, w.pattern, take, "c3d")
             for take in takes_of(w.speaker, w.pattern)
         ],
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     output:
         "results/{speaker}/{pattern}/reference.json",
     log:
@@ -18,10 +19,15 @@ rule reference:
         mem_mb=3000,
         runtime=10,
     params:
-        layout=lambda w: SPEAKERS[w.speaker]["layout"],
+        frame=lambda w: flag(
+            "--frame", SPEAKERS[w.speaker].get("reference_frame", {}).get(w.pattern)
+        ),
+        min_singular=config["normalize"]["min_singular_mm"],
     shell:
-        "corpus-tools reference --layout {params.layout} --pattern {wildcards.pattern}"
-        " --speaker {wildcards.speaker} --out {output} {input.c3d} > {log} 2>&1"
+        "corpus-tools reference --layout {input.layout:q} --pattern {wildcards.pattern:q}"
+        " --speaker {wildcards.speaker:q} {params.frame}"
+        " --min-singular-mm {params.min_singular} --out {output:q} {input.c3d:q}"
+        " > {log:q} 2>&1"
 
 
 for _sid, _pat, _take in TAKES:
@@ -37,6 +43,7 @@ for _sid, _pat, _take in TAKES:
         input:
             reference=f"results/{_sid}/{_pat}/reference.json",
             clips=item_files(_sid, _pat, _take, "mocap", "c3d"),
+            layout=SPEAKERS[_sid]["layout"],
         output:
             **_face_outputs,
             headpose=item_files(_sid, _pat, _take, "headpose", "parquet"),
@@ -50,21 +57,29 @@ for _sid, _pat, _take in TAKES:
             mem_mb=3000,
             runtime=60,
         params:
-            layout=SPEAKERS[_sid]["layout"],
             pattern=_pat,
             speaker=_sid,
-            dirs=lambda w, output: (
-                f"--markers-dir {Path(output.markers[0]).parent} "
-                if "markers" in output.keys()
-                else ""
-            )
-            + f"--headpose-dir {Path(output.headpose[0]).parent}",
+            markers=lambda w, output: flag(
+                "--markers-dir",
+                Path(output.markers[0]).parent if "markers" in output.keys() else None,
+            ),
+            headpose=lambda w, output: Path(output.headpose[0]).parent,
             method=config["normalize"]["method"],
             max_gap=config["normalize"]["max_gap_s"],
             min_singular=config["normalize"]["min_singular_mm"],
+            smooth=config["normalize"]["pose_smooth_s"],
+            limits=" ".join(
+                f
+                for f in (
+                    flag("--min-refs", config["normalize"].get("min_refs")),
+                    flag("--max-rms-mm", config["normalize"].get("max_rms_mm")),
+                )
+                if f
+            ),
         shell:
-            "corpus-tools normalize --layout {params.layout} --pattern {params.pattern}"
-            " --speaker {params.speaker} --reference {input.reference} {params.dirs}"
-            " --method {params.method} --max-gap-s {params.max_gap}"
-            " --min-singular-mm {params.min_singular} --summary {output.records}"
-            " {input.clips} > {log} 2>&1"
+            "corpus-tools normalize --layout {input.layout:q} --pattern {params.pattern:q}"
+            " --speaker {params.speaker:q} --reference {input.reference:q}"
+            " {params.markers} --headpose-dir {params.headpose:q}"
+            " --method {params.method:q} --max-gap-s {params.max_gap}"
+            " --min-singular-mm {params.min_singular} --pose-smooth-s {params.smooth}"
+            " {params.limits} --summary {output.records:q} {input.clips:q} > {log:q} 2>&1"

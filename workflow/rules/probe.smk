@@ -12,6 +12,7 @@ rule probe:
         dv=lambda w: raw_file(w.speaker, w.pattern, w.take, "dv"),
         c3d=lambda w: raw_file(w.speaker, w.pattern, w.take, "c3d"),
         dat=lambda w: raw_file(w.speaker, w.pattern, w.take, "dat"),
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     output:
         "results/{speaker}/{pattern}/probe/{take}.json",
     log:
@@ -22,9 +23,7 @@ rule probe:
     resources:
         mem_mb=3000,
         runtime=10,
-    params:
-        layout=lambda w: SPEAKERS[w.speaker]["layout"],
     shell:
-        "corpus-tools probe --take {wildcards.take} --pattern {wildcards.pattern}"
-        " --layout {params.layout} --dv {input.dv} --c3d {input.c3d} --dat {input.dat}"
-        " --out {output} > {log} 2>&1"
+        "corpus-tools probe --take {wildcards.take:q} --pattern {wildcards.pattern:q}"
+        " --layout {input.layout:q} --dv {input.dv:q} --c3d {input.c3d:q}"
+        " --dat {input.dat:q} --out {output:q} > {log:q} 2>&1"

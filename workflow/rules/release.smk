@@ -13,6 +13,8 @@ rule release:
         # from staging) and cost ~1 s of DAG building in every run at full size.
         records=record_files(),
         figures=report_figures(),
+        # optional prompt texts: an input, so a corrected text re-runs the release
+        texts=[config["texts"]] if config.get("texts") else [],
     output:
         release_receipt(),
     log:
@@ -31,15 +33,11 @@ rule release:
         name=config["corpus"]["name"],
         version=config["corpus"]["version"],
         root=config["corpus"].get("root", "corpus"),
-        texts=f"--texts {config['texts']}" if config.get("texts") else "",
-        date=(
-            f"--date {config['corpus']['date']}"
-            if config["corpus"].get("date")
-            else ""
-        ),
+        texts=lambda w, input: flag("--texts", input.texts),
+        date=flag("--date", config["corpus"].get("date")),
     shell:
-        "corpus-tools release --staging {params.staging} --records {input.records}"
-        " --corpus-root {params.root} --name {params.name} --version {params.version}"
-        " --manifests-dir manifests {params.texts} {params.date}"
-        " --digest-cache {params.digests}"
-        " --receipt {output} > {log} 2>&1"
+        "corpus-tools release --staging {params.staging:q} --records {input.records:q}"
+        " --corpus-root {params.root:q} --name {params.name:q}"
+        " --version {params.version:q} --manifests-dir manifests {params.texts}"
+        " {params.date} --digest-cache {params.digests:q}"
+        " --receipt {output:q} > {log:q} 2>&1"

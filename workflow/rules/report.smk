@@ -13,6 +13,7 @@ for _sid, _pat, _take in TAKES:
             # the records are written last by the jobs that write the products, so they
             # stand for the take's clips, head poses and markers (fewer files to track)
             records=qc_take_record_files(_sid, _pat, _take),
+            layout=SPEAKERS[_sid]["layout"],
         output:
             f"results/{_sid}/{_pat}/qc/takes/{_take}.json",
         log:
@@ -27,12 +28,11 @@ for _sid, _pat, _take in TAKES:
             speaker=_sid,
             pattern=_pat,
             take=_take,
-            layout=SPEAKERS[_sid]["layout"],
             data=f"{DATA}/{_sid}/{_pat}",
         shell:
-            "corpus-tools qc-take --speaker {params.speaker} --pattern {params.pattern}"
-            " --take {params.take} --layout {params.layout} --records {input.records}"
-            " --data-dir {params.data} --out {output} > {log} 2>&1"
+            "corpus-tools qc-take --speaker {params.speaker:q} --pattern {params.pattern:q}"
+            " --take {params.take:q} --layout {input.layout:q} --records {input.records:q}"
+            " --data-dir {params.data:q} --out {output:q} > {log:q} 2>&1"
 
 
 rule qc:
@@ -43,6 +43,7 @@ rule qc:
             take=takes_of(w.speaker, w.pattern),
         ),
         coverage="results/{speaker}/{pattern}/coverage.tsv",
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
         summaries=lambda w: expand(
             "results/{{speaker}}/{{pattern}}/qc/takes/{take}.json",
             take=takes_of(w.speaker, w.pattern),
@@ -112,13 +113,12 @@ rule qc:
         mem_mb=2000,
         runtime=30,
     params:
-        layout=lambda w: SPEAKERS[w.speaker]["layout"],
         data=lambda w: f"{DATA}/{w.speaker}/{w.pattern}",
         out=lambda w, output: Path(output.sync).parent,
         max_gap=config["normalize"]["max_gap_s"],
     shell:
-        "corpus-tools qc --speaker {wildcards.speaker} --pattern {wildcards.pattern}"
-        " --layout {params.layout} --records {input.records} --sync {input.syncs}"
-        " --coverage {input.coverage} --take-summaries {input.summaries}"
-        " --data-dir {params.data}"
-        " --max-gap-s {params.max_gap} --out-dir {params.out} > {log} 2>&1"
+        "corpus-tools qc --speaker {wildcards.speaker:q} --pattern {wildcards.pattern:q}"
+        " --layout {input.layout:q} --records {input.records:q} --sync {input.syncs:q}"
+        " --coverage {input.coverage:q} --take-summaries {input.summaries:q}"
+        " --data-dir {params.data:q}"
+        " --max-gap-s {params.max_gap} --out-dir {params.out:q} > {log:q} 2>&1"

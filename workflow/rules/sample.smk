@@ -28,5 +28,6 @@ for _sid, _spk in SPEAKERS.items():
             patterns=",".join(_spk["patterns"]),
             speaker=_sid,
         shell:
-            "corpus-tools sample {params.out} --seed {params.seed} --items {params.selection}"
-            " --patterns {params.patterns} --speaker {params.speaker} > {log} 2>&1"
+            "corpus-tools sample {params.out:q} --seed {params.seed}"
+            " --items {params.selection:q} --patterns {params.patterns:q}"
+            " --speaker {params.speaker:q} > {log:q} 2>&1"

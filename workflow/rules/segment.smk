@@ -30,10 +30,10 @@ rule plan:
         raw=lambda w, input: Path(input.takes).parent,
         coverage=lambda w: SPEAKERS[w.speaker].get("coverage", "error"),
     shell:
-        "corpus-tools plan --raw-dir {params.raw} --speaker {wildcards.speaker}"
-        " --pattern {wildcards.pattern} --inventory {input.inventory}"
-        " --probe {input.probes} --sync {input.syncs} --coverage {params.coverage}"
-        " --out {output.plan} --coverage-out {output.coverage} > {log} 2>&1"
+        "corpus-tools plan --raw-dir {params.raw:q} --speaker {wildcards.speaker:q}"
+        " --pattern {wildcards.pattern:q} --inventory {input.inventory:q}"
+        " --probe {input.probes:q} --sync {input.syncs:q} --coverage {params.coverage:q}"
+        " --out {output.plan:q} --coverage-out {output.coverage:q} > {log:q} 2>&1"
 
 
 for _sid, _pat, _take in TAKES:
@@ -44,7 +44,8 @@ for _sid, _pat, _take in TAKES:
         input:
             # Each take job plans its own take (validating the whole cut list) and
             # depends on no other take: the cut list is ancient (its mtime ignored) and the
-            # take's own cut rows are a param, so changing one cut re-runs only its take.
+            # take's own cut rows are a param, so changing one cut re-runs only its take;
+            # the same for the inventory rows of the take's items.
             # The pattern's plan job still checks coverage and writes plan.json for QC.
             cuts=ancient(f"{raw_dir(_sid, _pat)}/cuts.tsv"),
             inventory=ancient(config["inventory"]),
@@ -72,13 +73,14 @@ for _sid, _pat, _take in TAKES:
         params:
             take=_take,
             cuts=take_cuts(_sid, _pat, _take),
+            inventory=take_inventory(_sid, _pat, _take),
             speaker=_sid,
             pattern=_pat,
             raw=lambda w, input: Path(input.takes).parent,
             out=lambda w, output: Path(output.video[0]).parent.parent,
         shell:
-            "corpus-tools segment --plan-take --take {params.take}"
-            " --speaker {params.speaker} --pattern {params.pattern}"
-            " --inventory {input.inventory} --probe {input.probe} --sync {input.sync}"
-            " --raw-dir {params.raw} --out-dir {params.out}"
-            " --records {output.records} > {log} 2>&1"
+            "corpus-tools segment --plan-take --take {params.take:q}"
+            " --speaker {params.speaker:q} --pattern {params.pattern:q}"
+            " --inventory {input.inventory:q} --probe {input.probe:q}"
+            " --sync {input.sync:q} --raw-dir {params.raw:q} --out-dir {params.out:q}"
+            " --records {output.records:q} > {log:q} 2>&1"

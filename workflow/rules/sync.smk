@@ -30,8 +30,8 @@ rule sync:
         min_windows=config["sync"]["min_windows"],
         delay=lambda w: SPEAKERS[w.speaker].get("acoustic_delay_s", 0.0),
     shell:
-        "corpus-tools sync {input.dv} {input.dat} --take {wildcards.take}"
+        "corpus-tools sync {input.dv:q} {input.dat:q} --take {wildcards.take:q}"
         " --window-s {params.window} --hop-s {params.hop}"
         " --max-residual-ms {params.max_residual} --min-windows {params.min_windows}"
         " --acoustic-delay-s {params.delay}"
-        " --out {output.json} --figure {output.figure} > {log} 2>&1"
+        " --out {output.json:q} --figure {output.figure:q} > {log:q} 2>&1"

@@ -50,7 +50,26 @@ properties:
     properties:
       method: {enum: [rigid, affine], default: rigid}
       max_gap_s: {type: number, minimum: 0, default: 0.1}
-      min_singular_mm: {type: number, minimum: 0, default: 5.0}
+      min_singular_mm:
+        type: number
+        minimum: 0
+        default: 5.0
+        description: conditioning bound on the centred references, mm (normalize and reference)
+      pose_smooth_s:
+        type: number
+        minimum: 0
+        default: 0.02
+        description: Gaussian sigma of the head pose smoothing, s (0 = raw per-frame fits)
+      min_refs:
+        type: [integer, "null"]
+        minimum: 3
+        default: null
+        description: fewest visible references per frame (null = 3 rigid, 4 affine)
+      max_rms_mm:
+        type: [number, "null"]
+        exclusiveMinimum: 0
+        default: null
+        description: frames whose reference fit is worse than this are invalid (null = no bound)
   facemap:
     type: object
     additionalProperties: false

@@ -1,5 +1,6 @@
 $schema: "https://json-schema.org/draft/2020-12/schema"
-description: one row of a marker layout (config/layouts/*.tsv)
+description: one row of a marker layout (config/layouts/*.tsv); cells are text, so the
+  template positions are decimal numbers written as text (mm, head frame)
 type: object
 additionalProperties: false
 required: [name, region, side, role, patterns, x_mm, y_mm, z_mm]
@@ -9,6 +10,6 @@ properties:
   side: {enum: [l, r, m]}
   role: {enum: [head_ref, neck_ref, face, neck]}
   patterns: {type: string, pattern: "^(full|half|forehead)(,(full|half|forehead))*$"}
-  x_mm: {type: number}
-  y_mm: {type: number}
-  z_mm: {type: number}
+  x_mm: {type: string, pattern: "^[-+]?([0-9]+\\.?[0-9]*|\\.[0-9]+)([eE][-+]?[0-9]+)?$"}
+  y_mm: {type: string, pattern: "^[-+]?([0-9]+\\.?[0-9]*|\\.[0-9]+)([eE][-+]?[0-9]+)?$"}
+  z_mm: {type: string, pattern: "^[-+]?([0-9]+\\.?[0-9]*|\\.[0-9]+)([eE][-+]?[0-9]+)?$"}

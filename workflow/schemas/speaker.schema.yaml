@@ -30,6 +30,16 @@ properties:
   acoustic_delay_s:
     type: number
     default: 0.0
+  reference_frame:
+    type: object
+    additionalProperties: false
+    description: >-
+      per pattern, the frame (0-based, of the pattern's first take) that defines the
+      reference pose; default the first frame with every head reference visible
+    properties:
+      full: {type: integer, minimum: 0}
+      half: {type: integer, minimum: 0}
+      forehead: {type: integer, minimum: 0}
   face:
     type: object
     additionalProperties: false

@@ -1,6 +1,8 @@
 cores: 2
 scheduler: greedy
 printshellcmds: false
+# a failed job prints its log (the one-line error of corpus-tools) in the terminal
+show-failed-logs: true
 rerun-incomplete: true
 keep-going: false
 latency-wait: 5
