@@ -6,14 +6,18 @@ byte-order mark, LF or CRLF line ends, spaces around a cell) and reports anythin
 ``file: line N, column C: what is wrong``. Lines are counted as an editor counts them: the
 first line of the file is line 1 and blank or comment lines count too. The workflow's
 parse-time reading (``workflow/rules/common.smk``) uses the same function, so a table is
-read the same way with and without Snakemake.
+read the same way with and without Snakemake. JSON documents are read by
+:func:`read_json` (one message per kind of failure).
 """
 
 from __future__ import annotations
 
 import csv
+import json
 from collections.abc import Sequence
+from os import PathLike
 from pathlib import Path
+from typing import Any
 
 from corpus_tools.errors import CorpusError
 
@@ -113,3 +117,54 @@ def read_tsv(path: str | Path, required: Sequence[str]) -> list[dict[str, str]]:
 def column_of(row: dict[str, str], name: str) -> int:
     """1-based column of ``name`` in a row from :func:`read_tsv` (for error messages)."""
     return [k for k in row if k != "_line"].index(name) + 1
+
+
+# ------------------------------------------------------------------------------ JSON
+
+
+def read_json(path: str | PathLike[str], what: str) -> Any:
+    """The JSON document in ``path``, or a one-line :class:`CorpusError` naming the file.
+
+    ``what`` names the document in the message (``"sync"``, ``"reference"``, ...):
+    ``<path>: sync file not found``, ``<path>: cannot read the sync file: <reason>`` or
+    ``<path>: the sync file is not valid JSON (<where>)``. Checking the document's
+    shape (object or list, its ``format`` key) is the caller's job.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise CorpusError(f"{what} file not found", path=path) from None
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise CorpusError(f"cannot read the {what} file: {reason}", path=path) from None
+    except UnicodeDecodeError as exc:
+        raise CorpusError(
+            f"the {what} file is not valid JSON (not UTF-8: {exc.reason})", path=path
+        ) from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise CorpusError(f"the {what} file is not valid JSON ({exc})", path=path) from None
+
+
+def read_records(path: str | PathLike[str]) -> list[dict[str, Any]]:
+    """One per-take record file: a JSON list of per-utterance objects, in file order.
+
+    The ``segment``, ``normalize`` and ``facemap`` commands each write one per take;
+    QC (:func:`corpus_tools.qc.measures.load_utterance_rows`) and the release index
+    (:func:`corpus_tools.release.index.load_records`) merge them by ``utterance_id``.
+    Refuses (naming the file and ``entry i``) a document that is not a list, an entry
+    that is not an object or has no non-empty string ``utterance_id``.
+    """
+    data = read_json(path, "record")
+    if not isinstance(data, list):
+        raise CorpusError("a record file must hold a JSON list of objects", path=path)
+    for i, entry in enumerate(data):
+        if not isinstance(entry, dict):
+            raise CorpusError("entry is not a JSON object", path=path, item=f"entry {i}")
+        uid = entry.get("utterance_id")
+        if not isinstance(uid, str) or not uid:
+            raise CorpusError(
+                "record has no string 'utterance_id'", path=path, item=f"entry {i}"
+            )
+    return data

@@ -87,7 +87,7 @@ from corpus_tools.face import gltf
 from corpus_tools.face.mesh import FaceMesh, Placement, boundary_edges
 from corpus_tools.headmotion import reference
 from corpus_tools.session.layout import Layout
-from corpus_tools.textio import read_tsv
+from corpus_tools.textio import read_json, read_tsv
 
 N_NEIGHBOURS = 3
 MAX_DISTANCE_MM = 35.0
@@ -649,10 +649,7 @@ def read_rest_positions(
         return _rest_from_records(records, path)
     if suffix in (".tsv", ".txt"):
         return _rest_from_records(read_tsv(path, ()), path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CorpusError(f"not a JSON file ({exc})", path=path) from None
+    doc = read_json(path, "reference")
     if isinstance(doc, dict) and doc.get("format") == reference.FORMAT:
         ref = reference.load_reference(path)
         if pattern is not None and ref.pattern != pattern:

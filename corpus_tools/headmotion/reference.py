@@ -58,6 +58,7 @@ import numpy as np
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
 from corpus_tools.headmotion import rigid
+from corpus_tools.textio import read_json
 
 __all__ = [
     "FORMAT",
@@ -334,14 +335,7 @@ def _group_from_json(doc: Any, what: str, path: Any) -> RefGroup:
 
 def load_reference(path: str | os.PathLike[str]) -> ReferencePose:
     """Read a reference JSON written by :func:`save_reference` (CorpusError if bad)."""
-    try:
-        doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise CorpusError(
-            f"cannot read the reference ({exc.strerror or exc})", path=path
-        ) from None
-    except json.JSONDecodeError as exc:
-        raise CorpusError(f"not JSON: {exc}", path=path) from None
+    doc = read_json(path, "reference")
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise CorpusError(f"not a reference file (format must be {FORMAT!r})", path=path)
     if doc.get("version") != VERSION:

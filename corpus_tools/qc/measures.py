@@ -38,7 +38,6 @@ then, which normalization removed.
 from __future__ import annotations
 
 import functools
-import json
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -50,7 +49,7 @@ import numpy as np
 from corpus_tools.errors import CorpusError
 from corpus_tools.headmotion.gapfill import find_gaps, max_gap_frames
 from corpus_tools.session.layout import Layout
-from corpus_tools.textio import read_tsv
+from corpus_tools.textio import read_json, read_records, read_tsv
 from corpus_tools.timecode import MOCAP_FRAME_PERIOD_S
 
 __all__ = [
@@ -87,17 +86,6 @@ _FALLBACK_REGIONS = ("lip", "jaw", "cheek")
 
 
 # ----------------------------------------------------------------------------- records
-
-
-def _read_json(path: str | os.PathLike[str], what: str) -> Any:
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise CorpusError(f"{what} file not found", path=path) from None
-    except OSError as exc:
-        raise CorpusError(f"cannot read {what} file: {exc.strerror}", path=path) from exc
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CorpusError(f"{what} file is not valid JSON: {exc}", path=path) from None
 
 
 @dataclass(frozen=True)
@@ -179,7 +167,7 @@ def load_sync_rows(paths: Iterable[str | os.PathLike[str]]) -> list[SyncRow]:
     """
     rows = []
     for path in paths:
-        data = _read_json(path, "sync")
+        data = read_json(path, "sync")
         if not isinstance(data, dict):
             raise CorpusError("a sync file must hold a JSON object", path=path)
         missing = [
@@ -262,21 +250,6 @@ class UtteranceRow:
         return ", ".join(f"{k} {v}" for k, v in self.invalid_reasons)
 
 
-def _load_record_list(path: str | os.PathLike[str]) -> list[dict[str, Any]]:
-    data = _read_json(path, "record")
-    if not isinstance(data, list):
-        raise CorpusError("a record file must hold a JSON list of objects", path=path)
-    for i, entry in enumerate(data):
-        if not isinstance(entry, dict):
-            raise CorpusError("entry is not a JSON object", path=path, item=f"entry {i}")
-        uid = entry.get("utterance_id")
-        if not isinstance(uid, str) or not uid:
-            raise CorpusError(
-                "record has no string 'utterance_id'", path=path, item=f"entry {i}"
-            )
-    return data
-
-
 def _optional(entry: Mapping[str, Any], key: str, path: Any, uid: str) -> float | None:
     value = entry.get(key)
     return None if value is None else _number(value, key, path, uid)
@@ -300,7 +273,7 @@ def load_utterance_rows(paths: Iterable[str | os.PathLike[str]]) -> list[Utteran
     merged: dict[str, dict[str, Any]] = {}
     source: dict[tuple[str, str], str] = {}
     for path in paths:
-        for entry in _load_record_list(path):
+        for entry in read_records(path):
             uid = entry["utterance_id"]
             row = merged.setdefault(uid, {})
             for key in sorted(entry):

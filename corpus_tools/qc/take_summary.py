@@ -23,13 +23,13 @@ import json
 import os
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 from corpus_tools.atomic import write_bytes_atomic
 from corpus_tools.errors import CorpusError
 from corpus_tools.qc import measures as qc
 from corpus_tools.session.layout import Layout
+from corpus_tools.textio import read_json
 
 FORMAT = "corpus-tools qc-take 1"
 
@@ -154,13 +154,7 @@ def write_summary(summary: TakeSummary, path: str | os.PathLike[str]) -> None:
 
 def read_summary(path: str | os.PathLike[str]) -> TakeSummary:
     """Read a summary written by :func:`write_summary` (CorpusError naming the file)."""
-    path = Path(path)
-    if not path.is_file():
-        raise CorpusError("QC take summary not found", path=path)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CorpusError(f"not a JSON file ({exc})", path=path) from None
+    doc = read_json(path, "QC take summary")
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise CorpusError(f"not a QC take summary (format is not {FORMAT!r})", path=path)
     try:

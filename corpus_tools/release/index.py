@@ -63,7 +63,7 @@ import pyarrow.parquet as pq
 
 from corpus_tools.atomic import atomic_path
 from corpus_tools.errors import CorpusError
-from corpus_tools.textio import read_lines
+from corpus_tools.textio import read_lines, read_records
 
 INDEX_NAME = "utterances.parquet"
 """File name of the index, directly in the payload ``data/``."""
@@ -153,27 +153,14 @@ def check_record(record: Mapping[str, Any], *, where: str, path: Any = None) -> 
 def load_records(paths: Iterable[str | os.PathLike[str]]) -> list[dict[str, Any]]:
     """Read per-take JSON record files (each a list of per-utterance objects).
 
-    Every entry is checked with :func:`check_record`, so a bad entry is reported with
+    Each file is read by :func:`corpus_tools.textio.read_records` and every entry
+    checked with :func:`check_record`, so a bad entry is reported with
     its file and position. The entries are returned in file order (merging and sorting
     is :func:`build_utterance_index`'s job).
     """
     records: list[dict[str, Any]] = []
     for path in paths:
-        try:
-            data = json.loads(Path(path).read_text(encoding="utf-8"))
-        except OSError as exc:
-            raise CorpusError(
-                f"cannot read record file: {exc.strerror}", path=path
-            ) from exc
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise CorpusError(f"not valid JSON: {exc}", path=path) from exc
-        if not isinstance(data, list):
-            raise CorpusError("a record file must hold a JSON list of objects", path=path)
-        for i, entry in enumerate(data):
-            if not isinstance(entry, dict):
-                raise CorpusError(
-                    "entry is not a JSON object", path=path, item=f"entry {i}"
-                )
+        for i, entry in enumerate(read_records(path)):
             check_record(entry, where=f"entry {i}", path=path)
             records.append(entry)
     return records

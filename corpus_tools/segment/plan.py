@@ -43,6 +43,7 @@ from typing import Any
 from corpus_tools.errors import CorpusError
 from corpus_tools.session.cutlist import Cut, Take, check_cuts, read_cuts, read_takes
 from corpus_tools.session.inventory import CATEGORIES, Item
+from corpus_tools.textio import read_json
 from corpus_tools.timecode import audio_samples_for_frames, format_timecode
 
 AUDIO_RATE_HZ = 48000
@@ -149,14 +150,9 @@ class Plan:
 # ------------------------------------------------------------------------------ inputs
 
 
-def load_json(path: str | os.PathLike[str], what: str) -> dict[str, Any]:
-    """A JSON object from ``path``; refuse unreadable or non-object files."""
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise CorpusError(f"cannot read the {what}: {exc.strerror}", path=path) from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise CorpusError(f"the {what} is not valid JSON ({exc})", path=path) from None
+def _read_object(path: str | os.PathLike[str], what: str) -> dict[str, Any]:
+    """A JSON object from ``path`` (:func:`~corpus_tools.textio.read_json`)."""
+    data = read_json(path, what)
     if not isinstance(data, dict):
         raise CorpusError(f"the {what} must be a JSON object", path=path)
     return data
@@ -174,7 +170,7 @@ def index_by_take(
     """Load per-take JSON files: take -> (document, path); refuse two files for one take."""
     out: dict[str, tuple[dict[str, Any], str]] = {}
     for path in paths:
-        doc = load_json(path, what)
+        doc = _read_object(path, what)
         _require(doc, ("take", *keys), path, what)
         take = str(doc["take"])
         if take in out:
@@ -484,7 +480,7 @@ def plan_json_text(plan: Plan) -> str:
 
 def read_plan(path: str | os.PathLike[str]) -> dict[str, Any]:
     """Read a ``plan.json`` written by :func:`plan_json_text`."""
-    doc = load_json(path, "plan")
+    doc = _read_object(path, "plan")
     _require(doc, ("speaker", "pattern", "takes"), path, "plan")
     if doc.get("plan_version") != PLAN_VERSION:
         raise CorpusError(
