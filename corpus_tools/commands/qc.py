@@ -37,6 +37,7 @@ from corpus_tools.errors import CorpusError
 from corpus_tools.qc import figures as qc_figures
 from corpus_tools.qc import measures as qc
 from corpus_tools.qc import take_summary as qc_summary
+from corpus_tools.segment.plan import read_coverage
 from corpus_tools.session.layout import PATTERNS, read_layout
 
 OUTPUTS = (
@@ -118,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     lay = read_layout(args.layout).for_pattern(args.pattern)
     rows = qc.load_utterance_rows(args.records)
     syncs = qc.load_sync_rows(args.sync)
-    coverage = qc.load_coverage(args.coverage) if args.coverage else None
+    coverage = read_coverage(args.coverage) if args.coverage else None
     if not rows:
         raise CorpusError("the record files hold no utterance", path=args.records[0])
     if args.trajectory_item and args.trajectory_item not in {r.item_id for r in rows}:

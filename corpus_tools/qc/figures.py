@@ -19,6 +19,7 @@ import itertools
 import math
 import os
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -27,7 +28,6 @@ from matplotlib.ticker import MaxNLocator
 
 from corpus_tools.atomic import atomic_path, write_text_atomic
 from corpus_tools.qc.measures import (
-    CoverageRow,
     GapCounts,
     HeadMotion,
     SyncRow,
@@ -35,6 +35,9 @@ from corpus_tools.qc.measures import (
     UtteranceRow,
 )
 from corpus_tools.timecode import MOCAP_FRAME_PERIOD_S
+
+if TYPE_CHECKING:
+    from corpus_tools.segment.plan import CoverageRow
 
 __all__ = [
     "LONG_GAP_WARN_FRACTION",

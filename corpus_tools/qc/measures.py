@@ -49,12 +49,11 @@ import numpy as np
 from corpus_tools.errors import CorpusError
 from corpus_tools.headmotion.gapfill import find_gaps, max_gap_frames
 from corpus_tools.session.layout import Layout
-from corpus_tools.textio import read_json, read_records, read_tsv
+from corpus_tools.textio import read_json, read_records
 from corpus_tools.timecode import MOCAP_FRAME_PERIOD_S
 
 __all__ = [
     "TRAJECTORY_MARKERS",
-    "CoverageRow",
     "GapCounts",
     "HeadMotion",
     "HeadPose",
@@ -65,7 +64,6 @@ __all__ = [
     "fillable_frames",
     "fixed_pose_head_frame",
     "head_motion_mm",
-    "load_coverage",
     "load_sync_rows",
     "load_utterance_rows",
     "merge_gap_counts",
@@ -331,34 +329,6 @@ def load_utterance_rows(paths: Iterable[str | os.PathLike[str]]) -> list[Utteran
             )
         )
     return sorted(rows, key=lambda r: (r.take, r.tc_in or "", r.utterance_id))
-
-
-@dataclass(frozen=True)
-class CoverageRow:
-    """One line of the plan's ``coverage.tsv``: items of a category cut and missing."""
-
-    category: str
-    n_inventory: int
-    n_cut: int
-    n_missing: int
-    missing: tuple[str, ...]
-
-
-def load_coverage(path: str | os.PathLike[str]) -> list[CoverageRow]:
-    """Read ``coverage.tsv`` (``corpus-tools plan --coverage-out``), file order."""
-    rows = []
-    for row in read_tsv(path, ("category", "n_inventory", "n_cut", "n_missing", "missing")):
-        try:
-            counts = [int(row[k]) for k in ("n_inventory", "n_cut", "n_missing")]
-        except ValueError:
-            raise CorpusError(
-                "n_inventory, n_cut and n_missing must be integers",
-                path=path,
-                item=f"line {row['_line']}",
-            ) from None
-        missing = tuple(m for m in row["missing"].split(",") if m)
-        rows.append(CoverageRow(row["category"], *counts, missing))
-    return rows
 
 
 # --------------------------------------------------------------------------------- gaps

@@ -43,7 +43,7 @@ from typing import Any
 from corpus_tools.errors import CorpusError
 from corpus_tools.session.cutlist import Cut, Take, check_cuts, read_cuts, read_takes
 from corpus_tools.session.inventory import CATEGORIES, Item
-from corpus_tools.textio import read_json
+from corpus_tools.textio import read_json, read_tsv
 from corpus_tools.timecode import audio_samples_for_frames, format_timecode
 
 AUDIO_RATE_HZ = 48000
@@ -471,6 +471,25 @@ def coverage_tsv(rows: Sequence[CoverageRow]) -> str:
         values = (r.speaker, r.pattern, r.category, r.n_inventory, r.n_cut, r.n_missing)
         lines.append("\t".join([*map(str, values), ",".join(r.missing)]))
     return "\n".join(lines) + "\n"
+
+
+def read_coverage(path: str | os.PathLike[str]) -> list[CoverageRow]:
+    """Read a coverage table written from :func:`coverage_tsv`, rows in file order."""
+    rows = []
+    for row in read_tsv(Path(path), COVERAGE_COLUMNS):
+        try:
+            counts = [int(row[k]) for k in ("n_inventory", "n_cut", "n_missing")]
+        except ValueError:
+            raise CorpusError(
+                "n_inventory, n_cut and n_missing must be integers",
+                path=path,
+                item=f"line {row['_line']}",
+            ) from None
+        missing = tuple(m for m in row["missing"].split(",") if m)
+        rows.append(
+            CoverageRow(row["speaker"], row["pattern"], row["category"], *counts, missing)
+        )
+    return rows
 
 
 def plan_json_text(plan: Plan) -> str:

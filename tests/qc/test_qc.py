@@ -179,19 +179,6 @@ def test_sync_rows(tmp_path: Path) -> None:
     assert str(bad) in str(info.value)
 
 
-def test_coverage_rows(tmp_path: Path) -> None:
-    path = tmp_path / "coverage.tsv"
-    path.write_text(
-        "speaker\tpattern\tcategory\tn_inventory\tn_cut\tn_missing\tmissing\n"
-        "S\tfull\tall\t4\t2\t2\ta02,w003\n"
-        "S\tfull\tword\t2\t2\t0\t\n",
-        encoding="utf-8",
-    )
-    rows = qc.load_coverage(path)
-    assert rows[0] == qc.CoverageRow("all", 4, 2, 2, ("a02", "w003"))
-    assert rows[1].missing == ()
-
-
 # --------------------------------------------------------------------------------- gaps
 
 

@@ -21,11 +21,13 @@ from corpus_tools.cli import main as cli_main
 from corpus_tools.errors import CorpusError
 from corpus_tools.io.c3d import read_c3d, write_c3d
 from corpus_tools.segment.plan import (
+    CoverageRow,
     check_coverage,
     coverage_tsv,
     index_by_take,
     make_plan,
     plan_json_text,
+    read_coverage,
 )
 from corpus_tools.session.cutlist import read_cuts, read_takes
 from corpus_tools.session.inventory import CATEGORIES, read_inventory
@@ -116,7 +118,7 @@ def test_plan_json_is_deterministic_and_grouped_by_take(sample_session, inventor
         assert key in item, key
 
 
-def test_coverage_counts_missing_items(sample_session, inventory, inputs):
+def test_coverage_counts_missing_items(sample_session, inventory, inputs, tmp_path):
     plan = _plan(sample_session / PATTERN, inventory, *inputs)
     cut = {c.item_id for c in read_cuts(sample_session / PATTERN / "cuts.tsv")}
     rows = {r.category: r for r in plan.coverage}
@@ -135,6 +137,8 @@ def test_coverage_counts_missing_items(sample_session, inventory, inputs):
         "speaker", "pattern", "category", "n_inventory", "n_cut", "n_missing",
     ]  # fmt: skip
     assert table[1].split("\t")[:6] == [SPEAKER, PATTERN, "all", "875", "6", "869"]
+    (tmp_path / "coverage.tsv").write_text("\n".join(table) + "\n", encoding="utf-8")
+    assert tuple(read_coverage(tmp_path / "coverage.tsv")) == plan.coverage
     (warning,) = check_coverage(plan.coverage, "warn")
     assert "869 of 875 inventory items are not cut" in warning
     with pytest.raises(CorpusError, match=r"869 of 875 .* \(coverage is an error"):
@@ -434,3 +438,21 @@ def test_a_take_with_a_timecode_break_maps_cuts_through_the_frames_own_timecodes
         _dv_first_frame(cut(108090, 108110), dv_doc, "line 2", Path("c"))
     with pytest.raises(CorpusError, match=r"outside its DV take dv/t.dv, which covers"):
         _dv_first_frame(cut(110000, 110010), dv_doc, "line 2", Path("c"))
+
+
+def test_coverage_table_is_read_back(tmp_path: Path) -> None:
+    """A hand-written coverage table: counts and missing ids as written, an empty
+    ``missing`` field as no ids, a non-integer count refused with its line."""
+    path = tmp_path / "coverage.tsv"
+    path.write_text(
+        "speaker\tpattern\tcategory\tn_inventory\tn_cut\tn_missing\tmissing\n"
+        "S\tfull\tall\t4\t2\t2\ta02,w003\n"
+        "S\tfull\tword\t2\t2\t0\t\n",
+        encoding="utf-8",
+    )
+    rows = read_coverage(path)
+    assert rows[0] == CoverageRow("S", "full", "all", 4, 2, 2, ("a02", "w003"))
+    assert rows[1].missing == ()
+    path.write_text(path.read_text().replace("\t2\t0\t", "\t2\tnone\t"))
+    with pytest.raises(CorpusError, match=r"line 3: n_inventory, n_cut and n_missing"):
+        read_coverage(path)
