@@ -44,6 +44,7 @@ import pyarrow.parquet as pq  # noqa: E402
 
 from corpus_tools.face import facemap, gltf  # noqa: E402
 from corpus_tools.face import mesh as facemesh  # noqa: E402
+from corpus_tools.products import read_markers  # noqa: E402
 from corpus_tools.session.layout import read_layout  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
@@ -134,7 +135,7 @@ def time_steps(paths: list[Path], reference: Path | None, out_dir: Path) -> None
     n_frames = []
     for path in paths:
         t = time.process_time()
-        frames = facemap.read_marker_frames(path)
+        frames = read_markers(path)
         t = clock("read markers", t)
         motion = facemap.map_motion(
             assignment, facemap.marker_motion(frames, rest, assignment.markers)

@@ -255,9 +255,10 @@ class _Job:
 
     def map_one(self, path: Path) -> FaceSummary:
         from corpus_tools.face import facemap
+        from corpus_tools.products import read_markers
 
         return facemap.facemap_utterance(
-            facemap.read_marker_frames(path),
+            read_markers(path),
             self.mesh,
             self.assignment,
             self.rest_mm,

@@ -626,8 +626,8 @@ def read_utterance(
     ``layout`` is the pattern's layout (``Layout.for_pattern``). Frame counts must agree
     with each other and with the record (CorpusError naming the file otherwise).
     """
-    from corpus_tools import products as tables
     from corpus_tools.io.c3d import read_c3d
+    from corpus_tools.products import read_markers
 
     paths = utterance_paths(data_dir, row.item_id)
     for kind in ("mocap", "headpose", *(("markers",) if has_markers else ())):
@@ -650,8 +650,12 @@ def read_utterance(
         )
     head = filled = valid = None
     if has_markers:
-        names, head, filled, valid = tables.markers_arrays(
-            tables.read_markers(paths["markers"])
+        frames = read_markers(paths["markers"])
+        names, head, filled, valid = (
+            frames.markers,
+            frames.positions_mm,
+            frames.filled,
+            frames.valid,
         )
         if names != layout.names:
             raise CorpusError(

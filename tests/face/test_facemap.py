@@ -16,6 +16,7 @@ from corpus_tools.face import facemap, gltf
 from corpus_tools.face import mesh as facemesh
 from corpus_tools.face.mesh import FaceMesh, Placement
 from corpus_tools.headmotion import reference
+from corpus_tools.products import arrow_to_numpy, numpy_to_arrow, read_markers
 from corpus_tools.session.layout import read_layout
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -505,7 +506,7 @@ def test_marker_reader_gives_the_same_arrays_for_any_row_order(tmp_path, layout)
     valid[5:9, 3] = False
     grid = tmp_path / "grid.parquet"
     write_markers(grid, "SPK-full-a01", layout, names, t, pos, valid)
-    a = facemap.read_marker_frames(grid)
+    a = read_markers(grid)
     assert a.markers == tuple(names) and a.frames.dtype == np.int32
     assert a.positions_mm.shape == (30, len(names), 3)
     np.testing.assert_array_equal(a.time_s, t)
@@ -514,14 +515,14 @@ def test_marker_reader_gives_the_same_arrays_for_any_row_order(tmp_path, layout)
     # the utterance id comes from the column statistics; without them, from the rows
     bare = tmp_path / "bare.parquet"
     pq.write_table(pq.read_table(grid), bare, write_statistics=False)
-    c = facemap.read_marker_frames(bare)
+    c = read_markers(bare)
     assert c.utterance_id == a.utterance_id == "SPK-full-a01"
     np.testing.assert_array_equal(c.positions_mm, a.positions_mm)
     n = len(names)
     drop = [2 * n + 7, 20 * n]  # frame 2 marker 7, frame 20 marker 0
     mixed = tmp_path / "mixed.parquet"
     shuffled_markers(grid, mixed, seed=1, drop=drop)
-    b = facemap.read_marker_frames(mixed)
+    b = read_markers(mixed)
     assert sorted(b.markers) == sorted(names)
     np.testing.assert_array_equal(b.frames, a.frames)
     np.testing.assert_array_equal(b.time_s, a.time_s)
@@ -543,15 +544,15 @@ def test_marker_reader_refusals(tmp_path, layout):
     clash = table.set_column(2, "time_s", pa.array(time_s))
     pq.write_table(clash, tmp_path / "clash.parquet")
     with pytest.raises(CorpusError, match=r"clash\.parquet: a frame has rows with diff"):
-        facemap.read_marker_frames(tmp_path / "clash.parquet")
+        read_markers(tmp_path / "clash.parquet")
     shuffled_markers(tmp_path / "clash.parquet", tmp_path / "clash2.parquet", seed=2)
     with pytest.raises(CorpusError, match="a frame has rows with different time_s"):
-        facemap.read_marker_frames(tmp_path / "clash2.parquet")
+        read_markers(tmp_path / "clash2.parquet")
     # a (frame, marker) pair twice
     twice = pa.concat_tables([table, table.slice(7, 1)])
     pq.write_table(twice, tmp_path / "twice.parquet")
     with pytest.raises(CorpusError, match=r"marker '.+' appears twice in frame 1"):
-        facemap.read_marker_frames(tmp_path / "twice.parquet")
+        read_markers(tmp_path / "twice.parquet")
     # two utterances in one file
     other = table.set_column(0, "utterance_id", pa.array(["SPK-full-a02"] * table.num_rows))
     for groups in (None, table.num_rows):  # mixed in one row group; one per group
@@ -561,7 +562,7 @@ def test_marker_reader_refusals(tmp_path, layout):
             row_group_size=groups,
         )
         with pytest.raises(CorpusError, match="expected one utterance per markers file"):
-            facemap.read_marker_frames(tmp_path / "two.parquet")
+            read_markers(tmp_path / "two.parquet")
 
 
 @pytest.mark.parametrize(
@@ -581,7 +582,7 @@ def test_arrow_numpy_helpers_match_pyarrow(values):
     """The buffer-level conversions (which spare the job pyarrow's pandas import) give
     what ``to_numpy`` gives, also for slices (offsets) and chunked columns."""
     for arr in (values, values.slice(1), pa.chunked_array([values.slice(0, 2), values])):
-        got = facemap._to_numpy(arr)
+        got = arrow_to_numpy(arr)
         ref = arr.to_numpy(zero_copy_only=False)
         if ref.dtype == object:
             ref = ref.astype(bool)
@@ -590,7 +591,7 @@ def test_arrow_numpy_helpers_match_pyarrow(values):
         np.testing.assert_array_equal(got, ref)
     if values.null_count == 0 and not pa.types.is_boolean(values.type):
         plain = values.to_numpy()
-        back = facemap._from_numpy(plain[::-1])
+        back = numpy_to_arrow(plain[::-1])
         ref = pa.array(plain[::-1])
         assert back.type == ref.type and back.null_count == ref.null_count == 0
         np.testing.assert_array_equal(back.to_numpy(), ref.to_numpy())

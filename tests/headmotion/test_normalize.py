@@ -480,9 +480,15 @@ def test_parquet_products_schema_and_determinism(
     assert mfile.metadata.num_row_groups == 1
     assert mfile.metadata.row_group(0).column(0).compression == "ZSTD"
     assert mfile.schema_arrow.equals(tables.MARKERS_SCHEMA)
-    table = tables.read_markers(paths[0][0])
+    table = pq.read_table(paths[0][0])
     assert table.num_rows == 300 * len(speaker.layout.names)
-    names, pts, filled, valid = tables.markers_arrays(table)
+    frames = tables.read_markers(paths[0][0])
+    names, pts, filled, valid = (
+        frames.markers,
+        frames.positions_mm,
+        frames.filled,
+        frames.valid,
+    )
     assert names == speaker.layout.names
     np.testing.assert_array_equal(valid, res.valid)
     np.testing.assert_array_equal(filled, res.filled)
@@ -518,6 +524,23 @@ def test_read_markers_refuses_other_tables(tmp_path: Path) -> None:
     pq.write_table(pa.table({"frame": [1, 2]}), path)
     with pytest.raises(CorpusError, match="missing column"):
         tables.read_markers(path)
+    # every column the reader needs, one of the wrong kind (frame as text)
+    n = 2
+    columns = {
+        "utterance_id": pa.array(["S-full-a01"] * n),
+        "frame": pa.array(["0", "0"]),
+        "time_s": pa.array([0.0, 0.0]),
+        "marker": pa.array(["a", "b"]).dictionary_encode(),
+        **{c: pa.array([0.0, 1.0], pa.float32()) for c in "xyz"},
+        "filled": pa.array([False, False]),
+        "valid": pa.array([True, True]),
+    }
+    pq.write_table(pa.table(columns), path)
+    with pytest.raises(CorpusError, match=r"x\.parquet: markers column 'frame' has type"):
+        tables.read_markers(path)
+    columns["frame"] = pa.array([0, 0], pa.int64())  # any integer width is read
+    pq.write_table(pa.table(columns), path)
+    assert tables.read_markers(path).markers == ("a", "b")
     path.write_bytes(b"not parquet")
     with pytest.raises(CorpusError, match="cannot read"):
         tables.read_headpose(path)
@@ -607,8 +630,8 @@ def test_commands_reference_and_normalize(speaker: Speaker, tmp_path: Path) -> N
         assert row["invalid_frames"] == 0 and row["invalid_reasons"] == {}
         assert 0 < row["norm_rms_mm"] < 0.5
     for item, (clip, _) in clips.items():
-        table = tables.read_markers(tmp_path / "markers" / f"{item}.parquet")
-        _, pts, _, valid = tables.markers_arrays(table)
+        frames = tables.read_markers(tmp_path / "markers" / f"{item}.parquet")
+        pts, valid = frames.positions_mm, frames.valid
         face = np.array([m.role == "face" for m in lay.markers])
         err = np.linalg.norm(pts - clip.truth_mm, axis=-1)[:, face][valid[:, face]]
         assert rms(err) <= 0.5
