@@ -5,9 +5,10 @@ time. A label ``HH:MM:SS;FF`` names a frame on that timeline; the label skips fr
 00 and 01 at the start of every minute except minutes divisible by ten, so that the labels
 keep pace with the wall clock although the picture runs at 30000/1001 frames per second.
 
-We compute it here rather than through the ``timecode`` package because its real-time
-conversions are off by one frame (DESIGN.md, known pitfalls) and the arithmetic is short
-enough to test exhaustively: frame ``n`` of the timeline lies at ``n * 1001 / 30000`` s.
+Read :func:`parse_timecode` and :func:`format_timecode` first. We compute it here rather
+than through the ``timecode`` package because its real-time conversions are off by one
+frame (DESIGN.md, known pitfalls) and the arithmetic is short enough to test
+exhaustively: frame ``n`` of the timeline lies at ``n * 1001 / 30000`` s.
 """
 
 from __future__ import annotations
@@ -40,6 +41,26 @@ def parse_timecode(label: str, *, where: str | None = None) -> int:
     ``where`` names the file and line for the error message. Labels that drop-frame
     counting skips (``00:01:00;00``), out-of-range fields and non-drop-frame labels
     (``00:01:00:00``) are refused.
+
+    Notes
+    -----
+    Count nominal frames at 30 per second, then take back the two labels dropped in
+    every minute that is not a multiple of ten (SMPTE ST 12-1 drop-frame counting):
+    ``n = nominal - 2 * (minutes - minutes // 10)``.
+
+    Examples
+    --------
+    Minute 1 starts at label ``;02`` (``;00`` and ``;01`` do not exist); minute 10 keeps
+    them:
+
+    >>> parse_timecode("00:00:59;29"), parse_timecode("00:01:00;02")
+    (1799, 1800)
+    >>> parse_timecode("00:10:00;00")
+    17982
+    >>> parse_timecode("00:01:00;00")
+    Traceback (most recent call last):
+    ...
+    corpus_tools.errors.CorpusError: timecode '00:01:00;00' does not exist ...
     """
     match = _LABEL.match(label.strip()) if isinstance(label, str) else None
     if match is None:
@@ -62,7 +83,15 @@ def parse_timecode(label: str, *, where: str | None = None) -> int:
 
 
 def format_timecode(frame: int) -> str:
-    """Return the drop-frame label of timeline frame ``frame`` (wraps at 24 hours)."""
+    """Return the drop-frame label of timeline frame ``frame`` (wraps at 24 hours).
+
+    The inverse of :func:`parse_timecode`: add back the labels skipped before
+    ``frame`` (18 per full ten minutes, 2 per later minute), then split the nominal
+    count into fields.
+
+    >>> format_timecode(1800), format_timecode(17982)
+    ('00:01:00;02', '00:10:00;00')
+    """
     if frame < 0:
         raise CorpusError(f"negative timecode frame number {frame}")
     frame = int(frame) % FRAMES_PER_DAY

@@ -69,6 +69,7 @@ from typing import Any
 
 import numpy as np
 
+from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.headmotion import gapfill, rigid
 from corpus_tools.headmotion.reference import ReferencePose, RefGroup
@@ -124,11 +125,7 @@ class NormalizeConfig:
     pose_smooth_s: float = 0.02
 
     def __post_init__(self) -> None:
-        if self.method not in rigid.METHODS:
-            raise CorpusError(
-                f"normalization method {self.method!r} is not one of "
-                f"{', '.join(rigid.METHODS)}"
-            )
+        check_option("normalization method", self.method, rigid.METHODS)
         floor = rigid.MIN_REFS[self.method]
         if self.min_refs is not None and self.min_refs < floor:
             raise CorpusError(

@@ -1,36 +1,10 @@
 """Rigid (Kabsch/Umeyama) and 12-parameter affine fits, batched over mocap frames.
 
-Why this module exists
-----------------------
-Head motion is removed by fitting, in every mocap frame, the transform that carries the
-visible head reference markers onto their reference pose. A take has tens of thousands of
-frames and a session thousands of clips, so every function here works on whole stacks of
-frames at once (``(n_frames, n_refs, 3)``) with numpy's batched SVD and eigen-solvers: no
-per-frame Python loop.
-
-Which references are visible changes from frame to frame; a boolean ``mask`` of shape
-``(n_frames, n_refs)`` says which ones each frame may use (NaN coordinates are never used,
-whatever the mask says).
-
-Two models:
-
-* **rigid** (default): rotation + translation, no scale (Kabsch's algorithm; Umeyama's
-  sign correction so the result is a proper rotation, never a reflection). It needs three
-  non-collinear references.
-* **affine**: the ATR 2004 paper's 12-parameter least-squares fit (linear part ``A``, 3x3,
-  and translation), solved through the SVD (pseudo-inverse) of the centred references. It
-  needs four non-coplanar references and absorbs shear, so with near-coplanar references
-  (the forehead four are exactly coplanar) or an occluded reference it degrades badly.
-
-Conditioning: the singular values of the centred visible references (mm; ``s1 >= s2 >=
-s3``) measure how well the configuration pins the transform down. The rotation about the
-weakest axis is determined to about ``noise_mm / s`` radians, so a bound on ``s2`` (rigid:
-the references must span a plane) or ``s3`` (affine: they must span space) refuses
-configurations that are nearly collinear or coplanar. Such frames are *invalid*, never
-guessed.
-
-Conventions: a transform is a pair ``(linear, translation_mm)`` with shapes ``(..., 3, 3)``
-and ``(..., 3)`` acting as ``y = linear @ x + translation``.
+Read first: :func:`fit_frames` (fit every frame of a take, refuse the frames whose
+visible references cannot pin the head down), then :func:`fit_rigid`. Every function
+works on stacks of frames (``(n_frames, n_refs, 3)``, mm) with a boolean ``mask``
+``(n_frames, n_refs)`` of the references each frame may use (NaN is never used). A
+transform is a pair ``(linear, translation_mm)`` acting as ``y = linear @ x + t``.
 """
 
 from __future__ import annotations
@@ -39,6 +13,8 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
+
+from corpus_tools.checks import check_option
 
 __all__ = [
     "METHODS",
@@ -126,6 +102,15 @@ def reference_conditioning(
     singular_mm
         ``(n_frames, 3)`` singular values of the centred usable references, mm,
         descending (``s1 >= s2 >= s3``). ``s2 ~ 0``: collinear; ``s3 ~ 0``: coplanar.
+
+    Notes
+    -----
+    The singular values measure how well the configuration pins a transform down: the
+    rotation about the weakest axis is determined to about ``noise_mm / s`` radians.
+    :func:`fit_frames` therefore refuses frames whose ``s2`` (rigid: the references
+    must span a plane) or ``s3`` (affine: they must span space) is below a bound; such
+    frames are invalid, never guessed. Computed as the square roots of the
+    eigenvalues of the 3x3 scatter matrix of the centred references.
     """
     filled, weights, _ = _masked(points, mask)
     _, centred, count = _centre(filled, weights)
@@ -140,10 +125,9 @@ def fit_rigid(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares rotation and translation carrying ``src`` onto ``dst``, per frame.
 
-    Kabsch's algorithm with Umeyama's sign correction: minimises
-    ``sum_i |R @ src_i + t - dst_i|^2`` over proper rotations (``det R = +1``); when the
-    best orthogonal matrix would be a reflection, the best rotation is returned instead.
-    No scale is fitted: the head does not change size.
+    Minimises ``sum_i |R @ src_i + t - dst_i|^2`` over proper rotations
+    (``det R = +1``) and translations; no scale is fitted (the head does not change
+    size).
 
     Parameters
     ----------
@@ -162,6 +146,39 @@ def fit_rigid(
         ``(n_frames, 3)``. Frames with fewer than 3 usable references get a
         meaningless result; check :func:`reference_conditioning` (or use
         :func:`fit_frames`, which does).
+
+    Notes
+    -----
+    Kabsch's method: centre both point sets on their (masked) centroids, form the
+    cross-covariance ``H = sum_i src_c,i dst_c,i^T`` and take its SVD ``H = U S V^T``;
+    the best orthogonal matrix is ``V U^T``. When that is a reflection
+    (``det(V U^T) < 0``, possible with noisy, nearly planar references) Umeyama's
+    correction flips the sign of the last singular direction,
+    ``R = V diag(1, 1, det(V U^T)) U^T``, which is the best proper rotation. Then
+    ``t = mean(dst) - R mean(src)``. All frames are solved with one batched SVD.
+
+    References
+    ----------
+    .. [1] W. Kabsch, "A solution for the best rotation to relate two sets of
+       vectors", Acta Crystallographica A 32(5), 922-923, 1976.
+    .. [2] S. Umeyama, "Least-squares estimation of transformation parameters
+       between two point patterns", IEEE Trans. PAMI 13(4), 376-380, 1991.
+
+    Examples
+    --------
+    Four references turned 90 degrees about z and moved 10 mm along x:
+
+    >>> import numpy as np
+    >>> dst = np.array([[0.0, 0, 0], [50, 0, 0], [0, 40, 0], [0, 0, 30]])
+    >>> turn = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])
+    >>> src = dst @ turn.T + [10.0, 0, 0]
+    >>> rotation, t = fit_rigid(src[None], dst)
+    >>> np.round(rotation[0] @ turn, 9) + 0.0  # R undoes the turn
+    array([[1., 0., 0.],
+           [0., 1., 0.],
+           [0., 0., 1.]])
+    >>> np.round(t[0], 9) + 0.0  # t = -R @ [10, 0, 0]
+    array([ 0., 10.,  0.])
     """
     filled, weights, _ = _masked(src, mask)
     n_frames = filled.shape[0]
@@ -186,12 +203,25 @@ def fit_affine(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares 12-parameter affine transform carrying ``src`` onto ``dst``, per frame.
 
-    The ATR 2004 method: minimises ``sum_i |A @ src_i + b - dst_i|^2`` over all 3x3 ``A``
-    and ``b``, solved with the SVD-based pseudo-inverse of the centred references.
-
     Parameters and returns as :func:`fit_rigid` (``linear`` is a general 3x3 matrix).
     Frames with fewer than 4 usable or coplanar references get a minimum-norm,
     meaningless result; check :func:`reference_conditioning`.
+
+    Notes
+    -----
+    The head-motion removal of the ATR corpus [1]_: minimise
+    ``sum_i |A @ src_i + b - dst_i|^2`` over all 3x3 ``A`` and ``b``. With both sets
+    centred, ``src_c @ A^T = dst_c`` is solved by the SVD pseudo-inverse,
+    ``A^T = pinv(src_c) @ dst_c``, then ``b = mean(dst) - A mean(src)``. It needs four
+    non-coplanar references and absorbs shear, so with near-coplanar references (the
+    four forehead markers are exactly coplanar) or an occluded one it degrades badly;
+    :func:`fit_rigid` is the default.
+
+    References
+    ----------
+    .. [1] T. Yotsukura, S. Morishima, S. Nakamura, "Construction of audio-visual
+       speech corpus using motion capture system" (モーションキャプチャシステムを用いた
+       マルチモーダル音声コーパスの構築), ATR, 2004 (``shared/reference/``).
     """
     filled, weights, _ = _masked(src, mask)
     n_frames = filled.shape[0]
@@ -341,6 +371,12 @@ def fit_frames(
 ) -> FrameFit:
     """Fit every frame, refusing the frames whose references cannot pin the head down.
 
+    Two models: ``"rigid"`` (:func:`fit_rigid`, rotation + translation, at least three
+    non-collinear references) and ``"affine"`` (:func:`fit_affine`, the ATR 2004
+    12-parameter fit, at least four non-coplanar references). A frame is invalid
+    (NaN, with its reason in ``reason``) with too few references, an ill-conditioned
+    configuration (:func:`reference_conditioning`) or, if asked, a residual too high.
+
     Parameters
     ----------
     src
@@ -363,8 +399,7 @@ def fit_frames(
     -------
     FrameFit
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    check_option("rigid-fit method", method, METHODS)
     floor = MIN_REFS[method]
     min_refs = floor if min_refs is None else int(min_refs)
     if min_refs < floor:

@@ -40,6 +40,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.session.cutlist import Cut, Take, check_cuts, read_cuts, read_takes
 from corpus_tools.session.inventory import CATEGORIES, Item
@@ -332,8 +333,7 @@ def coverage(
 
 def check_coverage(rows: Sequence[CoverageRow], mode: str) -> list[str]:
     """Warnings for missing items (``mode="warn"``), or refuse them (``mode="error"``)."""
-    if mode not in ("warn", "error"):
-        raise CorpusError(f"coverage mode {mode!r} must be 'warn' or 'error'")
+    check_option("coverage mode", mode, ("warn", "error"))
     total = next(r for r in rows if r.category == "all")
     if total.n_missing == 0:
         return []

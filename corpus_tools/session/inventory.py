@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.textio import read_tsv
 
@@ -33,13 +34,8 @@ def read_inventory(path: str | Path) -> dict[str, Item]:
         item_id = row["item_id"]
         if item_id in items:
             raise CorpusError(f"item {item_id!r} listed twice", path=path, item=where)
-        if row["category"] not in CATEGORIES:
-            raise CorpusError(
-                f"item {item_id!r}: category {row['category']!r} is not one of "
-                f"{', '.join(CATEGORIES)}",
-                path=path,
-                item=where,
-            )
+        category = f"item {item_id!r}: category"
+        check_option(category, row["category"], CATEGORIES, path=path, item=where)
         items[item_id] = Item(item_id, row["category"], row["subset"])
     return items
 

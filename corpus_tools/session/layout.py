@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.textio import read_tsv
 
@@ -49,8 +50,7 @@ class Layout:
 
     def for_pattern(self, pattern: str) -> Layout:
         """The markers of one pattern, in layout order."""
-        if pattern not in PATTERNS:
-            raise CorpusError(f"unknown pattern {pattern!r}; expected one of {PATTERNS}")
+        check_option("pattern", pattern, PATTERNS)
         return Layout(self.name, tuple(m for m in self.markers if pattern in m.patterns))
 
     @property
@@ -90,13 +90,9 @@ def read_layout(path: str | Path) -> Layout:
             )
         seen[name] = row["_line"]
         for column, allowed in (("role", ROLES), ("side", SIDES), ("region", REGIONS)):
-            if row[column] not in allowed:
-                raise CorpusError(
-                    f"marker {name!r}: {column} {row[column]!r} is not one of "
-                    f"{', '.join(allowed)}",
-                    path=path,
-                    item=where,
-                )
+            check_option(
+                f"marker {name!r}: {column}", row[column], allowed, path=path, item=where
+            )
         patterns = tuple(p for p in row["patterns"].split(",") if p)
         unknown = [p for p in patterns if p not in PATTERNS]
         if unknown or not patterns:

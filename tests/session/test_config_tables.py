@@ -88,3 +88,23 @@ def test_config_files_parse(repo_root):
     for speaker in config["speakers"]:
         spk = yaml.safe_load((repo_root / f"config/speakers/{speaker}.yaml").read_text())
         assert spk["id"] == speaker
+
+
+def test_words_outside_their_set_are_refused_with_the_line(repo_root, tmp_path):
+    """A category, a region or a pattern outside the fixed set: one CorpusError line
+    naming the file, the table line and the allowed words."""
+    inventory = tmp_path / "inventory.tsv"
+    inventory.write_text("item_id\tcategory\tsubset\nw001\tpoem\tA\n", encoding="utf-8")
+    with pytest.raises(CorpusError, match=r"inventory\.tsv: line 2: item 'w001': category"):
+        read_inventory(inventory)
+    lines = (repo_root / "config/layouts/atr137.tsv").read_text(encoding="utf-8")
+    lines = lines.splitlines()
+    header = lines[0].split("\t")
+    fields = lines[1].split("\t")
+    fields[header.index("region")] = "elbow"
+    bad = tmp_path / "layout.tsv"
+    bad.write_text("\n".join([lines[0], "\t".join(fields), *lines[2:]]) + "\n")
+    with pytest.raises(CorpusError, match=r"line 2: marker '.+': region 'elbow' is not"):
+        read_layout(bad)
+    with pytest.raises(CorpusError, match="pattern 'half_face' is not one of"):
+        read_layout(repo_root / "config/layouts/atr137.tsv").for_pattern("half_face")
