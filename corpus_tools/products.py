@@ -169,6 +169,10 @@ def markers_table(
     return pa.Table.from_arrays(columns, schema=MARKERS_SCHEMA)
 
 
+_NO_POSE: tuple[None, None, None, None, None] = (None, None, None, None, None)
+"""A missing pose (no neck references): NaN / 0 / false columns."""
+
+
 def _pose_columns(
     quaternion_wxyz: np.ndarray | None,
     translation_mm: np.ndarray | None,
@@ -231,7 +235,7 @@ def headpose_table(
         pa.array(np.arange(n_frames, dtype=np.int32)),
         pa.array(np.asarray(time_s, dtype=np.float64)),
         *_pose_columns(quaternion_wxyz, translation_mm, rms_mm, n_refs, valid, n_frames),
-        *_pose_columns(*(neck or (None,) * 5), n_frames),
+        *(_pose_columns(*neck, n_frames) if neck else _pose_columns(*_NO_POSE, n_frames)),
     ]
     return pa.Table.from_arrays(columns, schema=HEADPOSE_SCHEMA)
 
@@ -433,9 +437,9 @@ def read_markers(path: str | os.PathLike[str]) -> MarkerFrames:
     remap[used] = np.arange(used.size)
     mcode = remap[codes]
     frames, fcode = np.unique(frame, return_inverse=True)
-    times = np.full(frames.size, np.nan)
-    times[fcode] = time_s
-    if not np.allclose(times[fcode], time_s, rtol=0, atol=1e-9):
+    frame_time = np.full(frames.size, np.nan)
+    frame_time[fcode] = time_s
+    if not np.allclose(frame_time[fcode], time_s, rtol=0, atol=1e-9):
         raise CorpusError("a frame has rows with different time_s", path=path)
     key = fcode * len(names) + mcode
     if np.unique(key).size != key.size:
@@ -451,7 +455,7 @@ def read_markers(path: str | os.PathLike[str]) -> MarkerFrames:
     flags[0, fcode, mcode] = filled
     flags[1, fcode, mcode] = valid
     return MarkerFrames(
-        utterance_id, frames.astype(np.int32), times, tuple(names), pos, *flags
+        utterance_id, frames.astype(np.int32), frame_time, tuple(names), pos, *flags
     )
 
 

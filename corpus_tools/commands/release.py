@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from typing import Literal
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
@@ -73,7 +74,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Run the release; print its summary."""
-    mode = "check" if args.check_only else "record" if args.record_only else "release"
+    mode: Literal["release", "record", "check"] = (
+        "check" if args.check_only else "record" if args.record_only else "release"
+    )
     if mode == "release" and not args.corpus_root:
         raise CorpusError("--corpus-root is required unless --check-only or --record-only")
     extra: dict[str, list[str]] = {}

@@ -75,6 +75,7 @@ import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
@@ -435,7 +436,7 @@ def _is_xyz(v: object) -> bool:
     )
 
 
-def _rest_from_records(records: Sequence[Mapping[str, object]], path: Path) -> dict:
+def _rest_from_records(records: Sequence[Mapping[str, Any]], path: Path) -> dict:
     out: dict[str, np.ndarray] = {}
     for i, rec in enumerate(records):
         name = rec.get("marker", rec.get("name"))

@@ -71,7 +71,7 @@ def assignment_figure(
         alpha = 0.2 + 0.7 * np.clip(w.data, 0.0, 1.0)
         ax.add_collection(
             LineCollection(
-                segs, colors=np.column_stack([rgb, alpha]), linewidths=0.7, zorder=2
+                list(segs), colors=np.column_stack([rgb, alpha]), linewidths=0.7, zorder=2
             )
         )
     chosen = set(assignment.markers)

@@ -140,7 +140,7 @@ def fill_gaps(
     filled = np.zeros((n_frames, n_markers), dtype=bool)
     if max_gap_frames <= 0 or n_frames < 3:
         return out, filled
-    missing = ~np.isfinite(out).all(axis=-1)
+    missing = ~np.all(np.isfinite(out), axis=-1)
     marker, start, stop = find_gaps(missing)
     length = stop - start
     ok = (length <= max_gap_frames) & (start > 0) & (stop < n_frames)

@@ -404,8 +404,11 @@ def _frozen(arr: np.ndarray) -> np.ndarray:
 def _labels_of(src: _Source) -> list[str]:
     labels = [str(s) for s in (_param(src, "POINT", "LABELS") or [])]
     i = 2  # LABELS2, LABELS3 ... hold labels beyond the 255th
-    while len(labels) < src.n_points and _param(src, "POINT", f"LABELS{i}") is not None:
-        labels += [str(s) for s in _param(src, "POINT", f"LABELS{i}")]
+    while len(labels) < src.n_points:
+        more = _param(src, "POINT", f"LABELS{i}")
+        if more is None:
+            break
+        labels += [str(s) for s in more]
         i += 1
     if len(labels) != src.n_points:
         raise _fail(src.path, f"{len(labels)} POINT:LABELS for {src.n_points} points")

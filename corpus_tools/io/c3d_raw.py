@@ -334,7 +334,7 @@ def float_layout(path: Path, header: RawC3DHeader) -> FloatLayout | None:
     if data_start < 2 or any(k.startswith("LABELS") and k != "LABELS" for k in point):
         return None
     rotations = params.get("ROTATION", {}).get("USED")
-    if rotations is not None and np.asarray(rotations).size and np.any(rotations):
+    if rotations is not None and np.asarray(rotations).any():
         return None  # rotation blocks follow the points in each frame
     frame_bytes = 4 * (4 * n_points + n_analog)
     offset = (data_start - 1) * 512

@@ -308,7 +308,6 @@ def write_frames(
         f.write(head)
         for a in range(0, n_frames, _CHUNK_FRAMES):
             b = min(a + _CHUNK_FRAMES, n_frames)
-            f.write(
-                encode_frames(points[a:b], residuals_q[a:b], template.residual_divisor_mm)
-            )
+            divisor = template.residual_divisor_mm
+            f.write(encode_frames(points[a:b], residuals_q[a:b], divisor).data)
         f.write(bytes(pad))

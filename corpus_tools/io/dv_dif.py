@@ -36,6 +36,7 @@ other bits are flags (colour frame, bi-phase, binary group flags) and are ignore
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -117,7 +118,7 @@ _READ_THREADS = 16
 
 
 def read_frame_bytes(
-    path: str, frames: np.ndarray | range, start: int, length: int
+    path: str, frames: Sequence[int] | np.ndarray, start: int, length: int
 ) -> np.ndarray:
     """Bytes ``[start, start + length)`` of each listed frame: (len(frames), length) uint8.
 

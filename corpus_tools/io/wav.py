@@ -142,7 +142,7 @@ def _pread_frames(
 ) -> np.ndarray:
     offset, _, channels = layout
     out = np.empty((k, channels), dtype="<i2")
-    got = os.preadv(fd, [out], offset + start * 2 * channels)
+    got = os.preadv(fd, [out.data], offset + start * 2 * channels)
     if got != out.nbytes:
         raise CorpusError(
             f"file ends at sample {start + got // (2 * channels)} while reading "

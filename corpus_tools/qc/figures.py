@@ -15,7 +15,6 @@ live in :mod:`corpus_tools.qc.measures.measures`.
 from __future__ import annotations
 
 import html
-import itertools
 import math
 import os
 from collections.abc import Sequence
@@ -504,7 +503,9 @@ def gaps_figure(
     regions = [c.region for c in counts]
     x = np.arange(len(counts))
     has_after = any(c.filled is not None for c in counts)
-    series = [("occluded in clips", [c.raw_gap_fraction for c in counts], "C1")]
+    series: list[tuple[str, Sequence[float | None], str]] = [
+        ("occluded in clips", [c.raw_gap_fraction for c in counts], "C1")
+    ]
     if has_after:
         series += [
             ("filled", [c.filled_fraction for c in counts], "C2"),
@@ -535,9 +536,9 @@ def gaps_figure(
     # bin edges in frames; one edge just past the longest fillable gap so the dashed
     # line separates fillable from unfillable lengths exactly
     starts = sorted({*_GAP_BINS_FRAMES, max_gap_frames + 1})
-    edges = [*starts, None]
+    ends: list[int | None] = [*starts[1:], None]
     labels = []
-    for a, b in itertools.pairwise(edges):
+    for a, b in zip(starts, ends, strict=True):
         ms_a = a * MOCAP_FRAME_PERIOD_S * 1e3
         if b is None:
             labels.append(f"\u2265{ms_a:.0f}")

@@ -401,7 +401,7 @@ def make_plan(
     by_take: dict[str, list[Cut]] = {}
     for cut in cuts:
         by_take.setdefault(cut.take, []).append(cut)
-    planned = []
+    planned: list[tuple[Take, tuple[PlannedItem, ...]]] = []
     for name, take in takes.items():
         if only_takes is not None and name not in only_takes:
             continue
@@ -478,7 +478,9 @@ def read_coverage(path: str | os.PathLike[str]) -> list[CoverageRow]:
     rows = []
     for row in read_tsv(Path(path), COVERAGE_COLUMNS):
         try:
-            counts = [int(row[k]) for k in ("n_inventory", "n_cut", "n_missing")]
+            n_inventory, n_cut, n_missing = (
+                int(row[k]) for k in ("n_inventory", "n_cut", "n_missing")
+            )
         except ValueError:
             raise CorpusError(
                 "n_inventory, n_cut and n_missing must be integers",
@@ -487,7 +489,15 @@ def read_coverage(path: str | os.PathLike[str]) -> list[CoverageRow]:
             ) from None
         missing = tuple(m for m in row["missing"].split(",") if m)
         rows.append(
-            CoverageRow(row["speaker"], row["pattern"], row["category"], *counts, missing)
+            CoverageRow(
+                row["speaker"],
+                row["pattern"],
+                row["category"],
+                n_inventory,
+                n_cut,
+                n_missing,
+                missing,
+            )
         )
     return rows
 

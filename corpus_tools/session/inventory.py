@@ -7,6 +7,7 @@ only; a user adds texts from their own copy as a TSV ``item_id<TAB>text``.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from os import PathLike
 from pathlib import Path
 
 from corpus_tools.checks import check_option
@@ -25,7 +26,7 @@ class Item:
     subset: str
 
 
-def read_inventory(path: str | Path) -> dict[str, Item]:
+def read_inventory(path: str | PathLike[str]) -> dict[str, Item]:
     """Read the inventory, refusing duplicate ids and unknown categories."""
     path = Path(path)
     items: dict[str, Item] = {}

@@ -14,6 +14,7 @@ expressed in this frame (see :mod:`corpus_tools.headmotion.reference`).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from os import PathLike
 from pathlib import Path
 
 import numpy as np
@@ -71,7 +72,7 @@ class Layout:
         return {m.name: m.region for m in self.markers}
 
 
-def read_layout(path: str | Path) -> Layout:
+def read_layout(path: str | PathLike[str]) -> Layout:
     """Read and check a layout table; every problem names the file and line."""
     path = Path(path)
     rows = read_tsv(path, COLUMNS)
@@ -103,10 +104,12 @@ def read_layout(path: str | Path) -> Layout:
                 item=where,
             )
         try:
-            xyz = tuple(float(row[c]) for c in ("x_mm", "y_mm", "z_mm"))
+            x, y, z = (float(row[c]) for c in ("x_mm", "y_mm", "z_mm"))
         except ValueError:
             raise CorpusError(
                 f"marker {name!r}: template position is not numeric", path=path, item=where
             ) from None
-        markers.append(Marker(name, row["region"], row["side"], row["role"], patterns, xyz))
+        markers.append(
+            Marker(name, row["region"], row["side"], row["role"], patterns, (x, y, z))
+        )
     return Layout(path.stem, tuple(markers))
