@@ -1,7 +1,8 @@
 """Imports point down the house (docs/ARCHITECTURE.md): read from the source, not run.
 
 Layers, lowest first: the base modules; ``io``; the stages in pipeline order; the
-sample generator; the command layer and the CLI. A module may import its own
+release reader (``dataset``) and ``viewer``; the sample generator; the command layer and
+the CLI. A new subpackage must be given its place in ``LAYERS``. A module may import its own
 subpackage, any lower layer's public modules and, from a lower stage, only public
 names (never a ``_private`` module or name of another subpackage).
 """
@@ -26,6 +27,8 @@ LAYERS = (
     "face",
     "qc",
     "release",
+    "dataset",
+    "viewer",
     "sample",
     "commands",
     "cli",
@@ -82,6 +85,11 @@ def violations_in(path: Path, module: str) -> list[str]:
             if private:
                 bad.append(f"{where} (another subpackage's private {private[0]})")
     return bad
+
+
+def test_every_subpackage_has_a_layer() -> None:
+    layers = {_layer(module) for _, module in _modules()}
+    assert layers <= set(LAYERS), f"add {sorted(layers - set(LAYERS))} to LAYERS"
 
 
 def test_imports_point_down() -> None:
