@@ -39,7 +39,7 @@ def _decode(path: Path, data: bytes) -> str:
         ) from None
 
 
-def read_lines(path: str | Path) -> list[tuple[int, str]]:
+def read_lines(path: str | PathLike[str]) -> list[tuple[int, str]]:
     """The lines of a text table as ``(line number, text)``, numbered as in an editor.
 
     ``\\r\\n`` and ``\\n`` end a line; a carriage return anywhere else, or a NUL byte, is
@@ -77,7 +77,7 @@ def _fields(line: str) -> list[str]:
     return next(csv.reader([line], delimiter="\t"))
 
 
-def read_tsv(path: str | Path, required: Sequence[str]) -> list[dict[str, str]]:
+def read_tsv(path: str | PathLike[str], required: Sequence[str]) -> list[dict[str, str]]:
     """Return the rows of a TSV as dicts, each with its ``_line`` number.
 
     Cells and header names are stripped of surrounding spaces. Refuses a missing file,

@@ -379,7 +379,8 @@ def _staging_files(staging: Path, *, remove_temps: bool) -> tuple[list[str], lis
     """
     if not staging.is_dir():
         raise CorpusError("staging directory does not exist", path=staging)
-    rels, stale = [], []
+    rels: list[str] = []
+    stale: list[str] = []
     for rel in list_files(staging):
         (stale if is_temp_name(rel.rsplit("/", 1)[-1]) else rels).append(rel)
     if remove_temps:
