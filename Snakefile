@@ -11,6 +11,7 @@ report: "workflow/report/workflow.rst"
 
 
 include: "workflow/rules/common.smk"
+include: "workflow/rules/cluster.smk"
 include: "workflow/rules/sample.smk"
 include: "workflow/rules/probe.smk"
 include: "workflow/rules/sync.smk"

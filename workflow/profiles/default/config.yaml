@@ -1,3 +1,7 @@
+# The workflow profile (found through the `profiles` link): Snakemake reads it on every
+# run, also under `--profile workflow/profiles/slurm`, and its keys win over that
+# profile's. So it holds what suits every executor; execution settings that differ on a
+# cluster (latency-wait, jobs, default-resources) live in the slurm profile only.
 cores: 2
 scheduler: greedy
 printshellcmds: false
@@ -5,7 +9,6 @@ printshellcmds: false
 show-failed-logs: true
 rerun-incomplete: true
 keep-going: false
-latency-wait: 5
 # Snakemake 9 re-hashes every small input once per output after each job (145 inputs x
 # 290 outputs for a normalize job: tens of seconds); our jobs depend on their own inputs
 # only, so mtimes (and params) are enough to decide what to re-run.
