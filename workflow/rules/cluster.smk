@@ -1,7 +1,8 @@
 # The slurm profile's two site settings (workflow/profiles/slurm/config.yaml): the
 # partition and the account come from $CORPUS_SLURM_PARTITION and $CORPUS_SLURM_ACCOUNT.
 # An unset variable would reach sbatch as its literal name; refuse before any job is
-# submitted, saying what to set. Other executors and profiles are not affected.
+# submitted, with one line saying what to set (_refuse, common.smk). Other executors
+# and profiles are not affected.
 import os
 
 _SLURM_SETTINGS = {
@@ -35,7 +36,7 @@ def _unset_slurm_settings():
 
 _unset = _unset_slurm_settings()
 if _unset:
-    raise ValueError(
+    _refuse(
         "workflow/profiles/slurm: "
         + " and ".join(f"{var} ({meaning})" for var, _, meaning in _unset)
         + (" is" if len(_unset) == 1 else " are")
