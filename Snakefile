@@ -18,6 +18,7 @@ include: "workflow/rules/sync.smk"
 include: "workflow/rules/segment.smk"
 include: "workflow/rules/normalize.smk"
 include: "workflow/rules/facemap.smk"
+include: "workflow/rules/proxy.smk"
 include: "workflow/rules/release.smk"
 include: "workflow/rules/report.smk"
 

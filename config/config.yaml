@@ -7,6 +7,20 @@ corpus:
   root: corpus
   # bag-info "Bagging-Date"; leave null so the bag is byte-deterministic
   date: null
+  # the dataset card (README.md in the bag) and croissant.json
+  title: ATR audio-visual speech corpus with facial motion capture (synthetic sample)
+  description: >-
+    A synthetic sample session in the layout of the ATR 2004 audio-visual speech
+    corpus: per utterance DV video with an MP4 proxy, DAT audio synchronised to the
+    video, raw motion-capture markers (C3D), markers with head motion removed, head
+    pose and the motion mapped onto a face mesh. Made by corpus-tools from a generated
+    session (no real speaker), to test and demonstrate the pipeline.
+  license: https://creativecommons.org/publicdomain/zero/1.0/
+  citation: >-
+    atr-av-sample 0.1.0: a synthetic sample of an audio-visual speech corpus with
+    facial motion capture, made by corpus-tools.
+  url: ""
+  creators: []
 
 # one file per speaker in config/speakers/<id>.yaml; list the ones to build
 speakers:
@@ -30,3 +44,11 @@ normalize:
 facemap:
   max_error_mm: 0.1
   max_components: 16
+
+# MP4 proxies (video_mp4/<item>.mp4): libx264 preset chosen by benchmarks/proxy_speed.py,
+# quality (crf), keyframe distance in frames (seeking), AAC bit rate
+proxy:
+  preset: ultrafast
+  crf: 23
+  keyint: 15
+  audio_kbps: 192

@@ -25,6 +25,7 @@ COMMANDS = (
     "segment",
     "normalize",
     "facemap",
+    "proxy",
     "reference",
     "qc-take",
     "qc",

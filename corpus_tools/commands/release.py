@@ -14,7 +14,10 @@ from typing import Literal
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
 from corpus_tools.release.assemble import assemble_release
+from corpus_tools.release.card import LAYOUT_COLUMNS
+from corpus_tools.release.croissant import About
 from corpus_tools.release.index import load_records, load_texts
+from corpus_tools.textio import read_tsv
 
 
 def _label_value(text: str) -> tuple[str, str]:
@@ -59,6 +62,24 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="reuse the SHA-256 of files unchanged (inode, size, mtime) since the last "
         "run, kept in this file (default: hash every file)",
     )  # fmt: skip
+    about = p.add_argument_group(
+        "dataset card and croissant.json (config corpus:); without --describe neither "
+        "is written"
+    )
+    about.add_argument(
+        "--describe", action="store_true",
+        help="write croissant.json and the card README.md beside the bag's tag files",
+    )  # fmt: skip
+    about.add_argument("--title", help="human-readable corpus name")
+    about.add_argument("--description", default="", help="what the corpus is")
+    about.add_argument("--license", default="", help="licence URL or SPDX identifier")
+    about.add_argument("--citation", default="", help="how to cite the corpus")
+    about.add_argument("--url", default="", help="home page of the corpus")
+    about.add_argument("--creator", action="append", default=[], help="repeatable")
+    about.add_argument(
+        "--layout", action="append", default=[], type=_label_value,
+        metavar="SPEAKER=LAYOUT.tsv", help="a speaker's marker layout, for the marker map",
+    )  # fmt: skip
     mode = p.add_mutually_exclusive_group()
     mode.add_argument(
         "--check-only", action="store_true",
@@ -82,6 +103,20 @@ def run(args: argparse.Namespace) -> int:
     extra: dict[str, list[str]] = {}
     for label, value in args.bag_info:
         extra.setdefault(label, []).append(value)
+    about = layouts = None
+    if args.describe:
+        about = About(
+            title=args.title, description=args.description, license=args.license,
+            citation=args.citation, url=args.url, creators=tuple(args.creator),
+            date=args.date,
+        )  # fmt: skip
+        layouts = {
+            speaker: [
+                {c: row[c] for c in LAYOUT_COLUMNS}
+                for row in read_tsv(path, LAYOUT_COLUMNS)
+            ]
+            for speaker, path in args.layout
+        }
     result = assemble_release(
         args.staging,
         load_records(args.records),
@@ -94,6 +129,8 @@ def run(args: argparse.Namespace) -> int:
         date=args.date,
         mode=mode,
         digest_cache=args.digest_cache,
+        about=about,
+        layouts=layouts,
     )
     print(result.summary())
     if args.receipt:

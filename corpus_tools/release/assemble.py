@@ -68,6 +68,13 @@ from corpus_tools.release.bag import (
     verify_release,
     write_tag_files,
 )
+from corpus_tools.release.card import CARD_NAME, dataset_card
+from corpus_tools.release.croissant import (
+    CROISSANT_NAME,
+    About,
+    croissant_bytes,
+    croissant_document,
+)
 from corpus_tools.release.digest_cache import DigestCache
 from corpus_tools.release.index import (
     INDEX_NAME,
@@ -315,6 +322,8 @@ def _content(
     tools: Mapping[str, str],
     date: str | None,
     bag_info_extra: Mapping[str, str | Sequence[str]] | None,
+    about: About | None = None,
+    layouts: Mapping[str, Sequence[Mapping[str, str]]] | None = None,
 ) -> _Content:
     """Manifest, subtree hashes, root, tag files and version record of one build."""
     entries = {p: d.sha256 for p, d in sorted(digests.items())}
@@ -364,9 +373,37 @@ def _content(
         subtrees=subtrees,
         root=root,
         total_bytes=total,
-        tag_files=tag_file_texts(entries, info),
+        tag_files=tag_file_texts(
+            entries,
+            info,
+            _description_files(digests, name, version, root, table, tools, about, layouts),
+        ),
         version_json=json.dumps(record, indent=2, sort_keys=True) + "\n",
     )
+
+
+def _description_files(
+    digests: Mapping[str, FileDigest],
+    name: str,
+    version: str,
+    root: str,
+    table: pa.Table,
+    tools: Mapping[str, str],
+    about: About | None,
+    layouts: Mapping[str, Sequence[Mapping[str, str]]] | None,
+) -> dict[str, bytes]:
+    """``croissant.json`` and the card ``README.md`` (none when ``about`` is None)."""
+    if about is None:
+        return {}
+    doc = croissant_document(
+        name=name, version=version, root_sha256=root, digests=digests,
+        index_schema=table.schema, about=about,
+    )  # fmt: skip
+    card = dataset_card(
+        name=name, version=version, root_sha256=root, digests=digests, index=table,
+        about=about, layouts=layouts, tools=tools,
+    )  # fmt: skip
+    return {CROISSANT_NAME: croissant_bytes(doc), CARD_NAME: card.encode("utf-8")}
 
 
 def _staging_files(staging: Path, *, remove_temps: bool) -> tuple[list[str], list[str]]:
@@ -592,6 +629,8 @@ def assemble_release(
     mode: Mode = "release",
     tools: Mapping[str, str] | None = None,
     digest_cache: str | os.PathLike[str] | None = None,
+    about: About | None = None,
+    layouts: Mapping[str, Sequence[Mapping[str, str]]] | None = None,
 ) -> ReleaseResult:
     """Build ``<corpus_root>/<name>-<version>/`` and its record in ``manifests_dir``.
 
@@ -623,6 +662,13 @@ def assemble_release(
         A :class:`~corpus_tools.release.digest_cache.DigestCache` file: files whose inode,
         size and modification time are unchanged since the last release are not hashed again
         (an incremental rebuild re-hashes only what its jobs rewrote). None hashes all.
+    about
+        Description, licence, citation… (config ``corpus:``): with it the bag also gets
+        ``croissant.json`` (:mod:`corpus_tools.release.croissant`) and the dataset card
+        ``README.md`` (:mod:`corpus_tools.release.card`) as tag files; None writes
+        neither.
+    layouts
+        Speaker id -> marker layout rows, for the card's marker map.
 
     Returns
     -------
@@ -651,7 +697,7 @@ def assemble_release(
     tools = tool_versions() if tools is None else dict(tools)
     common = dict(
         name=name, version=version, table=table, tools=tools, date=date,
-        bag_info_extra=bag_info_extra,
+        bag_info_extra=bag_info_extra, about=about, layouts=layouts,
     )  # fmt: skip
     payload = [f"data/{rel}" for rel in rels] + [f"data/{INDEX_NAME}"]
     cache = DigestCache(digest_cache)

@@ -105,8 +105,12 @@ def parse_bag_info(text: str, *, source: str | os.PathLike[str]) -> list[tuple[s
     return items
 
 
-def tag_file_texts(entries: Mapping[str, str], bag_info: Sequence[tuple[str, str]]) -> dict:
-    """The four tag files of a bag, name -> bytes, ready to write.
+def tag_file_texts(
+    entries: Mapping[str, str],
+    bag_info: Sequence[tuple[str, str]],
+    extra: Mapping[str, bytes] | None = None,
+) -> dict:
+    """The four tag files of a bag (and ``extra`` ones), name -> bytes, ready to write.
 
     Parameters
     ----------
@@ -114,12 +118,19 @@ def tag_file_texts(entries: Mapping[str, str], bag_info: Sequence[tuple[str, str
         Payload manifest, ``data/...`` path -> sha256.
     bag_info
         ``(label, value)`` pairs for ``bag-info.txt`` (including ``Payload-Oxum``).
+    extra
+        More tag files at the top of the bag (the dataset card, ``croissant.json``),
+        listed in the tagmanifest like the others.
     """
     files: dict[str, bytes] = {
         BAGIT_NAME: BAGIT_TXT.encode("utf-8"),
         BAG_INFO_NAME: format_bag_info(bag_info).encode("utf-8"),
         MANIFEST_NAME: format_manifest(entries).encode("utf-8"),
     }
+    for name in sorted(extra or {}):
+        if name in files or name in (TAGMANIFEST_NAME, "data") or "/" in name:
+            raise CorpusError(f"extra tag file name {name!r} is taken or not a plain name")
+        files[name] = (extra or {})[name]
     tagmanifest = "".join(
         f"{hashlib.sha256(files[name]).hexdigest()}  {name}\n" for name in sorted(files)
     )

@@ -38,10 +38,11 @@ the values: a unit among the ``_``-separated words of the name (``s``, ``ms``, `
 ``ppm``, ``hz``, ``deg``, ``fraction``: ``head_rms_mm_median``) gives float64, so a JSON
 ``0`` does not turn a residual column into integers; otherwise all-bool gives bool, all-int
 int64, int/float float64, all-str string, and anything else is refused.
-The path columns are ``video_path`` (``.dv``), ``audio_path`` (``.wav``), ``mocap_path``
-(``.c3d``), ``markers_path``, ``headpose_path``, ``face_path`` (``.parquet``) and
-``face_glb_path`` (``.glb``), e.g. ``F01/full/video/a01.dv``: relative to the directory
-holding the index, so the corpus can be moved.
+The path columns are ``video_path`` (``.dv``), ``video_mp4_path`` (``.mp4``, the proxy),
+``audio_path`` (``.wav``), ``mocap_path`` (``.c3d``), ``markers_path``, ``headpose_path``,
+``face_path`` (``.parquet``) and ``face_glb_path`` (``.glb``), e.g.
+``F01/full/video/a01.dv``: relative to the directory holding the index, so the corpus can
+be moved.
 
 Strings are plain (not dictionary-encoded) so that a filter on ``utterance_id`` is pushed
 down to row-group statistics; the file is written by pyarrow with zstd, fixed row groups of
@@ -97,6 +98,7 @@ DECLARED_COLUMNS: tuple[tuple[str, pa.DataType, str], ...] = (
 
 PATH_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("video_path", "video", "dv"),
+    ("video_mp4_path", "video_mp4", "mp4"),
     ("audio_path", "audio", "wav"),
     ("mocap_path", "mocap", "c3d"),
     ("markers_path", "markers", "parquet"),

@@ -225,10 +225,30 @@ def record_files():
     files = []
     for sid, pattern, take in TAKES:
         base = f"results/{sid}/{pattern}/records/{take}"
-        files += [f"{base}.segment.json", f"{base}.normalize.json"]
+        files += [
+            f"{base}.segment.json",
+            f"{base}.normalize.json",
+            f"{base}.proxy.json",
+        ]
         if has_face(pattern):
             files.append(f"{base}.facemap.json")
     return files
+
+
+def describe_args():
+    """Release options for the dataset card and croissant.json, shell-quoted."""
+    import shlex
+
+    corpus = config["corpus"]
+    args = ["--describe"]
+    for key in ("title", "description", "license", "citation", "url"):
+        if corpus.get(key):
+            args += [f"--{key}", str(corpus[key]).strip()]
+    for creator in corpus.get("creators", []):
+        args += ["--creator", creator]
+    for sid, spk in SPEAKERS.items():
+        args += ["--layout", f"{sid}={spk['layout']}"]
+    return shlex.join(args)
 
 
 def release_receipt():

@@ -15,6 +15,8 @@ rule release:
         figures=report_figures(),
         # optional prompt texts: an input, so a corrected text re-runs the release
         texts=[config["texts"]] if config.get("texts") else [],
+        # marker layouts: the dataset card's marker map
+        layouts=sorted({spk["layout"] for spk in SPEAKERS.values()}),
     output:
         release_receipt(),
     log:
@@ -35,9 +37,12 @@ rule release:
         root=config["corpus"].get("root", "corpus"),
         texts=lambda w, input: flag("--texts", input.texts),
         date=flag("--date", config["corpus"].get("date")),
+        # the dataset card and croissant.json: description, licence, citation (config),
+        # already shell-quoted
+        describe=describe_args(),
     shell:
         "corpus-tools release --staging {params.staging:q} --records {input.records:q}"
         " --corpus-root {params.root:q} --name {params.name:q}"
         " --version {params.version:q} --manifests-dir manifests {params.texts}"
-        " {params.date} --digest-cache {params.digests:q}"
+        " {params.date} --digest-cache {params.digests:q} {params.describe}"
         " --receipt {output:q} > {log:q} 2>&1"

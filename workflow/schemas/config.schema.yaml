@@ -22,6 +22,17 @@ properties:
       date:
         type: [string, "null"]
         default: null
+      # the dataset card (README.md in the bag) and croissant.json
+      title: {type: string, description: human-readable corpus name}
+      description: {type: string, description: a paragraph on what the corpus is}
+      license: {type: string, description: licence URL or SPDX identifier}
+      citation: {type: string, description: how to cite the corpus (text or BibTeX)}
+      url: {type: string, description: home page of the corpus}
+      creators:
+        type: array
+        items: {type: string}
+        default: []
+        description: people who made the corpus
   speakers:
     type: array
     minItems: 1
@@ -77,3 +88,14 @@ properties:
     properties:
       max_error_mm: {type: number, exclusiveMinimum: 0, default: 0.1}
       max_components: {type: integer, minimum: 1, default: 16}
+  proxy:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      preset:
+        enum: [ultrafast, superfast, veryfast, faster, fast, medium, slow, slower, veryslow]
+        default: ultrafast
+      crf: {type: integer, minimum: 0, maximum: 51, default: 23}
+      keyint: {type: integer, minimum: 1, default: 15}
+      audio_kbps: {type: integer, minimum: 16, maximum: 512, default: 192}

@@ -1,0 +1,71 @@
+"""``corpus-tools proxy``: a take's MP4 proxies (H.264 + AAC) from its DV and WAV clips."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from corpus_tools.atomic import write_text_atomic
+from corpus_tools.errors import CorpusError
+from corpus_tools.proxy.encode import PRESETS, ProxySettings, encode_proxy
+from corpus_tools.release.index import load_records
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
+    """Add the ``proxy`` sub-command."""
+    p = subparsers.add_parser(
+        "proxy",
+        help="encode a take's utterances as browser-playable MP4 (H.264 + AAC)",
+        description=(
+            "For every utterance in the take's segment records, encode <data-dir>/video/"
+            "<item>.dv with <data-dir>/audio/<item>.wav into <data-dir>/video_mp4/"
+            "<item>.mp4 (atomically; frame count, frame rate and the audio edit list "
+            "checked), then write the take's proxy records."
+        ),
+    )
+    p.add_argument(
+        "--segment-records", required=True, metavar="F.json",
+        help="the take's records from corpus-tools segment (items and frame counts)",
+    )  # fmt: skip
+    p.add_argument("--data-dir", required=True, help="results/data/<speaker>/<pattern>")
+    p.add_argument("--records", required=True, metavar="F.json", help="records to write")
+    p.add_argument("--preset", default=ProxySettings.preset, choices=PRESETS)
+    p.add_argument("--crf", type=int, default=ProxySettings.crf)
+    p.add_argument("--keyint", type=int, default=ProxySettings.keyint, help="frames")
+    p.add_argument("--audio-kbps", type=int, default=ProxySettings.audio_kbps)
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args: argparse.Namespace) -> int:
+    """Encode every utterance of the take; one log line each."""
+    settings = ProxySettings(
+        preset=args.preset, crf=args.crf, keyint=args.keyint, audio_kbps=args.audio_kbps
+    )
+    data = Path(args.data_dir)
+    out = []
+    for rec in load_records([args.segment_records]):
+        uid = rec["utterance_id"]
+        item, n = rec.get("item_id"), rec.get("n_video_frames")
+        if not isinstance(item, str) or not isinstance(n, int) or n < 1:
+            raise CorpusError(
+                "segment record needs item_id and n_video_frames >= 1",
+                path=args.segment_records,
+                item=uid,
+            )
+        check = encode_proxy(
+            data / "video" / f"{item}.dv",
+            data / "audio" / f"{item}.wav",
+            data / "video_mp4" / f"{item}.mp4",
+            n_frames=n,
+            settings=settings,
+        )
+        print(
+            f"{uid}: {check.n_frames} frames, {check.n_audio_samples} audio samples "
+            f"(+{check.audio_priming_samples} priming), {check.size_bytes} bytes",
+            flush=True,
+        )
+        out.append({"utterance_id": uid})
+    write_text_atomic(args.records, json.dumps(out, indent=1) + "\n")
+    return 0
