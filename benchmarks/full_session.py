@@ -89,7 +89,7 @@ TARGET_NOOP_S = 5.0
 TARGET_INCREMENTAL_FRACTION = 0.10
 TARGET_PEAK_RSS_MB = 1536.0
 #: per-take job families (rule name = <family>_<speaker>_<pattern>_<take>)
-TAKE_FAMILIES = ("segment", "normalize", "facemap", "qc_take")
+TAKE_FAMILIES = ("segment", "normalize", "facemap", "proxy", "qc_take")
 
 
 # ----------------------------------------------------------------------------- running
@@ -488,7 +488,7 @@ def stage_table(jobs: list[dict[str, Any]], procs: list[ProcRecord]) -> dict[str
 
 
 _ORDER = ("sample", "probe", "sync", "plan", "segment", "reference", "normalize")
-_ORDER += ("facemap_figure", "facemap", "qc_take", "qc", "release")
+_ORDER += ("facemap_figure", "facemap", "proxy", "qc_take", "qc", "release")
 
 
 def _stage_order(fam: str) -> int:

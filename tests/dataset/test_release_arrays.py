@@ -124,15 +124,18 @@ def test_video_frames_from_dv_and_from_an_mp4_proxy(sample_release, index, tmp_p
     release = open_release(sample_release)
     for row in index.drop_duplicates("pattern").itertuples():
         utt = release[row.utterance_id]
-        frames = list(utt.video_frames())
-        assert utt.video().source.suffix == ".dv"
-        assert len(frames) == row.n_video_frames
-        assert frames[0].shape == (480, 720, 3) and frames[0].dtype == np.uint8
-        assert frames[0].std() > 10  # a picture, not a blank frame
-    # a release with a proxy: a copy of one utterance's files plus an MP4 encoded
-    # here from its DV (the proxies are another job's output)
-    from corpus_tools.viewer.media import encode_preview
-
+        # the release carries MP4 proxies (corpus-tools proxy): frames come from them
+        assert utt.mp4_path is not None and utt.video().source == utt.mp4_path
+        from_mp4 = list(utt.video_frames())
+        from_dv = list(utt.video_frames(source="dv"))
+        assert len(from_mp4) == len(from_dv) == row.n_video_frames
+        assert from_dv[0].shape == (480, 720, 3) and from_dv[0].dtype == np.uint8
+        assert from_dv[0].std() > 10  # a picture, not a blank frame
+        # lossy H.264 of the same pictures: close to the DV frames, frame for frame
+        pairs = zip(from_mp4, from_dv, strict=True)
+        err = [np.abs(a.astype(int) - b.astype(int)).mean() for a, b in pairs]
+        assert max(err) < 8, err
+    # a release without proxies: a copy of one utterance's files, no video_mp4/
     row = index.iloc[0]
     copy = tmp_path / "rel"
     (copy / "data").mkdir(parents=True)
@@ -141,19 +144,9 @@ def test_video_frames_from_dv_and_from_an_mp4_proxy(sample_release, index, tmp_p
         dst = copy / "data" / row[col]
         dst.parent.mkdir(parents=True, exist_ok=True)
         os.link(sample_release / "data" / row[col], dst)
-    mp4 = copy / "data" / row.speaker / row.pattern / "video_mp4" / f"{row.item_id}.mp4"
-    mp4.parent.mkdir(parents=True)
-    dv, wav = copy / "data" / row.video_path, copy / "data" / row.audio_path
-    encode_preview(dv, wav, mp4, int(row.n_video_frames))
     utt = open_release(copy)[row.utterance_id]
-    assert utt.mp4_path == mp4 and utt.video().source == mp4
-    from_mp4 = list(utt.video_frames())
-    from_dv = list(utt.video_frames(source="dv"))
-    assert len(from_mp4) == len(from_dv) == row.n_video_frames
-    # lossy H.264 of the same pictures: close to the DV frames, frame for frame
-    pairs = zip(from_mp4, from_dv, strict=True)
-    err = [np.abs(a.astype(int) - b.astype(int)).mean() for a, b in pairs]
-    assert max(err) < 8, err
+    assert utt.mp4_path is None and utt.video().source.suffix == ".dv"
+    assert len(list(utt.video_frames())) == row.n_video_frames
 
 
 def test_verify_on_open_refuses_a_changed_copy(sample_release, tmp_path):
