@@ -25,6 +25,7 @@ LAYERS = (
     "segment",
     "headmotion",
     "face",
+    "proxy",
     "qc",
     "release",
     "dataset",
