@@ -19,8 +19,7 @@ corpus:
   citation: >-
     atr-av-sample 0.1.0: a synthetic sample of an audio-visual speech corpus with
     facial motion capture, made by corpus-tools.
-  url: ""
-  creators: []
+  # url: https://... (home page) and creators: [names] when there are any
 
 # one file per speaker in config/speakers/<id>.yaml; list the ones to build
 speakers:

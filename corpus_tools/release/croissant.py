@@ -218,9 +218,9 @@ def croissant_document(
                 "sha256": digest.sha256,
             }
         )
-        kind = _kind(path)
-        if kind is not None:
-            kinds[kind] = kinds.get(kind, 0) + 1
+        key = _kind(path)
+        if key is not None:
+            kinds[key] = kinds.get(key, 0) + 1
     for (kind, ext), count in sorted(kinds.items()):
         distribution.append(
             {
@@ -282,9 +282,10 @@ def croissant_document(
         "conformsTo": CONFORMS_TO,
         "citeAs": about.citation,
         "license": about.license,
-        "url": about.url,
         "version": version,
     }
+    if about.url:
+        doc["url"] = about.url
     if about.creators:
         doc["creator"] = [{"@type": "sc:Person", "name": c} for c in about.creators]
     if about.date:
