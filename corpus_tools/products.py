@@ -541,7 +541,7 @@ def arrow_to_numpy(column: pa.ChunkedArray | pa.Array) -> np.ndarray:
     """A numeric or boolean Arrow column without nulls as a (read-only) numpy array.
 
     Why not ``to_numpy``: pyarrow imports pandas on its first ``to_numpy`` or
-    ``pa.array`` (0.2-0.3 s, a quarter of a take job's start-up), and this stage needs
+    ``pa.array`` (a large part of a take job's start-up), and this stage needs
     nothing of pandas. Columns with nulls or of other types take ``to_numpy`` (NaN for
     a null float).
     """

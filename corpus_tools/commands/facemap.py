@@ -225,9 +225,8 @@ def _retain_freed_memory() -> None:
 
     Why: one utterance allocates and frees some 50 MB of 1-6 MB arrays; by default
     glibc hands much of it back to the kernel, and the next utterance faults it in
-    again (and has it zeroed): on the take full_t2 (126 utterances) 1.2-1.5 s of
-    kernel time and ~420,000 page faults out of ~9 s, against 0.4 s and ~35,000 with
-    this; peak RSS about the same (the memory is reused, not added to). Allocations
+    again (and has it zeroed); peak RSS stays about the same (the memory is reused,
+    not added to; figures in ``benchmarks/README.md``). Allocations
     below 64 MB come from the heap, and up to 256 MB of free heap is kept. No effect
     (and no error) where the C library is not glibc.
     """

@@ -287,7 +287,7 @@ def quaternion_wxyz(rotation: np.ndarray) -> np.ndarray:
     out = np.full((*rotation.shape[:-2], 4), np.nan)
     ok = np.isfinite(rotation).all(axis=(-1, -2))
     if ok.any():
-        from scipy.spatial.transform import Rotation  # imported when used: ~0.1 s a job
+        from scipy.spatial.transform import Rotation  # imported when used (start-up)
 
         xyzw = Rotation.from_matrix(rotation[ok]).as_quat(canonical=False)
         wxyz = np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1)

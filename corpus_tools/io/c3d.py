@@ -10,17 +10,15 @@ frame holds exactly ``SUBFRAMESPERFRAME`` = 4 mocap frames of a nominal "120 Hz"
 
 Reading: Intel floating-point files (what Vicon Nexus and :func:`write_c3d` produce) are
 read with numpy through a memory map (:mod:`corpus_tools.io.c3d_raw`), bit-identical to
-ezc3d but about 10x faster and with memory for the requested window only; other files
-(DEC, integer data, rotations) go through ezc3d, which builds one C++ object per point and
-frame (137 markers x 36000 frames: 7.5 s and 1.2 GB, against 1.0 s and 0.3 GB).
+ezc3d and with memory for the requested window only; other files (DEC, integer data,
+rotations) go through ezc3d, which builds one C++ object per point and frame.
 
 Writing produces the bytes ezc3d 1.7.2 writes (the released corpus holds those), but with
 numpy (:mod:`corpus_tools.io.c3d_write`): ezc3d writes the header and parameters of a
 1-frame file once per label set, rate, subject and TIMECODE presence (a cached
-*template*), the per-file fields are patched and the frames encoded with numpy: 12x
-faster than ezc3d for 137-marker clips (3.5 against 39 ms; the disk's write alone takes
-1.5 ms), 8x for a whole 8.5-minute trial at a fifth of the memory, and without ezc3d's
-~3 MB leak per write. A template is used only after the
+*template*), the per-file fields are patched and the frames encoded with numpy (without
+ezc3d's leak per write; speed in ``benchmarks/README.md``). A template is used only after
+the
 numpy writer has reproduced a second ezc3d file byte for byte; otherwise (or with
 ``engine="ezc3d"`` in :func:`_write`) the file is written through ezc3d. Traps of ezc3d
 1.7.2 that this module hides (measured):
@@ -574,7 +572,7 @@ def _quantized_residuals(
     residual given), else ``(k + 1/2) * RESIDUAL_STEP_MM`` with ``k`` the nearest quantum
     in ``0..255`` (ezc3d truncates, so the half step survives float32 round-off).
     """
-    finite = np.isfinite(points[..., 0])  # per coordinate: 15x faster than .all(axis=2)
+    finite = np.isfinite(points[..., 0])  # per coordinate: cheaper than .all(axis=2)
     finite &= np.isfinite(points[..., 1])
     finite &= np.isfinite(points[..., 2])
     gap = ~finite

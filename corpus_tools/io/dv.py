@@ -9,8 +9,7 @@ every frame's timecode and the recording date, see DESIGN.md).
 Timecode is read from every frame's subcode pack (0x13) by :mod:`corpus_tools.io.dv_dif`,
 never from ffmpeg, which only reports the first frame's. Audio is unshuffled from the DIF
 audio blocks by :func:`corpus_tools.io.dv_dif.decode_audio` too: the same samples as
-ffmpeg's DV demuxer, in-process and about half the CPU (an 8.5-minute take's track in
-0.35-0.45 s from the page cache, against 0.8-1.1 s through ffmpeg and a pipe).
+ffmpeg's DV demuxer, in-process and without a pipe.
 
 Audio clock. NTSC DV audio at 48 kHz is locked to the picture: frames carry 1600, 1602,
 1602, 1602, 1602 samples (8008 per 5 frames, 1601.6 per frame on average). ffmpeg's DV
@@ -158,8 +157,7 @@ def read_frame_timecodes(path: str | os.PathLike[str]) -> np.ndarray:
     """Timeline frame number (int64, drop-frame counting) of every frame of a DV file.
 
     Read from each frame's subcode timecode pack (0x13): 240 bytes per frame by
-    ``pread``, decoded vectorised, so the cost is one page per frame (measured on a
-    90,000-frame, 10.8 GB file: 0.2-0.3 s from the page cache, 1.6 s cold). Numbers are
+    ``pread``, decoded vectorised, so the cost is one page per frame. Numbers are
     in ``[0, 2589408)``: a recording that crosses midnight wraps to 0.
 
     Raises
@@ -297,9 +295,8 @@ def _iter_decoded(path: str, first: int, stop: int) -> Iterator[np.ndarray]:
     """Decoded int16 (m, 2) audio of frames ``[first, stop)``, chunk by chunk.
 
     Each chunk of whole frames is memory-mapped, unshuffled and unmapped again: the
-    audio is 3 % of a frame's bytes, and mapping avoids copying the other 97 % (0.3 s
-    for an 8.5-minute take from the page cache, against 0.1 s mapped); only one chunk
-    is mapped at a time, so the mapped page cache adds at most 7.7 MB to the RSS.
+    audio is 3 % of a frame's bytes, and mapping avoids copying the other 97 %; only
+    one chunk is mapped at a time, so the mapped page cache adds at most 7.7 MB to the RSS.
     """
     counts = np.diff(_sample_starts(path))
     gran = mmap.ALLOCATIONGRANULARITY

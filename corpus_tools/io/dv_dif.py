@@ -444,8 +444,7 @@ def decode_audio(frames: np.ndarray, counts: np.ndarray) -> np.ndarray:
 
     ``frames`` is ``(m, 120000)`` uint8 (whole NTSC frames), ``counts`` the samples per
     channel each carries (from its AAUX source pack, at most 1620). The result is what
-    ffmpeg's DV demuxer decodes for these frames, sample for sample (about 0.3 s for
-    an 8.5-minute take from the page cache).
+    ffmpeg's DV demuxer decodes for these frames, sample for sample.
     """
     m = frames.shape[0]
     counts = np.asarray(counts, dtype=np.int64)

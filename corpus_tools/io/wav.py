@@ -8,7 +8,7 @@ renamed ``.wav``) with a message naming the file, before any stage trusts them.
 
 Raw ``int16`` reads of a plain 16-bit PCM RIFF file go straight to the bytes (``pread``,
 no libsndfile handle per call): a sync job makes about a thousand small reads and
-streams the whole tape once, about 3x faster so. Other files go through libsndfile.
+streams the whole tape once. Other files go through libsndfile.
 """
 
 from __future__ import annotations

@@ -512,7 +512,7 @@ class HeadPose:
     quat_wxyz
         ``(F, 4)`` head frame -> lab rotation as unit quaternions (NaN where invalid);
         :attr:`rotation` gives the matrices (computed when first asked for: a take's QC
-        summary needs only the translations, and scipy.spatial costs 0.6 s to import).
+        summary needs only the translations, and scipy.spatial is slow to import).
     translation_mm
         ``(F, 3)`` head-frame origin in the lab, mm (NaN where invalid).
     rms_mm
