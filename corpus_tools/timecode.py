@@ -14,15 +14,17 @@ exhaustively: frame ``n`` of the timeline lies at ``n * 1001 / 30000`` s.
 from __future__ import annotations
 
 import re
-from fractions import Fraction
+from typing import TYPE_CHECKING, Any
 
 from corpus_tools.errors import CorpusError
 
-FRAME_RATE = Fraction(30000, 1001)
-"""Video frames per second on the NTSC timeline."""
+if TYPE_CHECKING:
+    from fractions import Fraction
 
-FRAME_DURATION = Fraction(1001, 30000)
-"""Seconds per video frame."""
+    FRAME_RATE: Fraction
+    """Video frames per second on the NTSC timeline (``Fraction(30000, 1001)``)."""
+    FRAME_DURATION: Fraction
+    """Seconds per video frame (``Fraction(1001, 30000)``)."""
 
 MOCAP_FRAME_PERIOD_S = 1001 / 120000
 """One genlocked mocap frame: a quarter of an NTSC video frame (s)."""
@@ -117,6 +119,16 @@ def seconds_to_frame(seconds: float) -> float:
     return float(seconds) * 30000.0 / 1001.0
 
 
+def __getattr__(name: str) -> Any:
+    """``FRAME_RATE`` and ``FRAME_DURATION`` as exact fractions, made when first asked
+    for (the ``fractions`` module is not imported by the jobs that need neither)."""
+    if name in ("FRAME_RATE", "FRAME_DURATION"):
+        from fractions import Fraction
+
+        return Fraction(30000, 1001) if name == "FRAME_RATE" else Fraction(1001, 30000)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 def audio_samples_for_frames(n_frames: int, rate_hz: int = 48000) -> int:
     """Audio samples spanned by ``n_frames`` video frames from a frame boundary.
 
@@ -125,5 +137,8 @@ def audio_samples_for_frames(n_frames: int, rate_hz: int = 48000) -> int:
     ``[0, n * 1001/30000)`` rounded to the nearest sample, the one documented rule
     every stage uses so that the lengths of audio and video always agree.
     """
-    exact = Fraction(n_frames) * FRAME_DURATION * rate_hz
-    return int(exact + Fraction(1, 2))
+    # int(n * 1001 * rate / 30000 + 1/2) in integers: (2 n 1001 rate + 30000) / 60000
+    num, den = 2 * int(n_frames) * 1001 * int(rate_hz) + 30000, 60000
+    if (n_frames, rate_hz) != (int(n_frames), int(rate_hz)):
+        raise CorpusError(f"frames and rate must be integers, got {n_frames}, {rate_hz}")
+    return num // den if num >= 0 else -(-num // den)
