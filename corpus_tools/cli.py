@@ -15,7 +15,10 @@ import sys
 from collections.abc import Sequence
 
 from corpus_tools import __version__
+from corpus_tools.cpu import pin_blas_kernels
 from corpus_tools.errors import CorpusError
+
+pin_blas_kernels()  # before any command imports numpy: the same bits on any AVX2 CPU
 
 COMMANDS = (
     "sample",

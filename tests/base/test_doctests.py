@@ -9,6 +9,7 @@ import pytest
 
 MODULES = (
     "corpus_tools.checks",
+    "corpus_tools.cpu",
     "corpus_tools.timecode",
     "corpus_tools.headmotion.rigid",
 )
