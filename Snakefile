@@ -21,6 +21,7 @@ include: "workflow/rules/facemap.smk"
 include: "workflow/rules/proxy.smk"
 include: "workflow/rules/release.smk"
 include: "workflow/rules/report.smk"
+include: "workflow/rules/viewer.smk"
 
 
 rule all:
@@ -28,3 +29,4 @@ rule all:
     input:
         release_receipt(),
         qc_outputs(),
+        viewer_pages(),

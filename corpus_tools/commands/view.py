@@ -9,6 +9,7 @@ trajectories on one time cursor. Open a page in any browser, offline.
 from __future__ import annotations
 
 import argparse
+import sys
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -39,8 +40,21 @@ def run(args: argparse.Namespace) -> int:
     from corpus_tools.viewer.page import write_pages
 
     release = open_release(args.release_dir, verify=args.verify)
-    for path in write_pages(
-        release, args.out, speaker=args.speaker, pattern=args.pattern, item=args.item
-    ):
+    skipped: list[str] = []
+    pages = write_pages(
+        release,
+        args.out,
+        speaker=args.speaker,
+        pattern=args.pattern,
+        item=args.item,
+        skipped=skipped,
+    )
+    for path in pages:
         print(path)
+    if skipped:
+        print(
+            f"left out {len(skipped)} utterance(s) without markers or face clip "
+            f"(e.g. {skipped[0]}: the forehead pattern has none)",
+            file=sys.stderr,
+        )
     return 0

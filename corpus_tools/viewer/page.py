@@ -93,14 +93,25 @@ def write_pages(
     speaker: str | Iterable[str] | None = None,
     pattern: str | Iterable[str] | None = None,
     item: str | Iterable[str] | None = None,
+    skipped: list[str] | None = None,
 ) -> list[Path]:
-    """Write ``<out_dir>/<speaker>-<pattern>.html`` per speaker and pattern selected."""
+    """Write ``<out_dir>/<speaker>-<pattern>.html`` per speaker and pattern selected.
+
+    Utterances without markers or a face clip (the forehead pattern) have nothing for
+    the page's face and marker panels: they are left out, and their ids appended to
+    ``skipped`` when a list is given.
+    """
     out = Path(out_dir)
     groups: dict[tuple[str, str], list[Utterance]] = {}
-    for utt in release.utterances(speaker=speaker, pattern=pattern, item=item):
-        groups.setdefault((utt.speaker, utt.pattern), []).append(utt)
-    if not groups:
+    selected = release.utterances(speaker=speaker, pattern=pattern, item=item)
+    if not selected:
         raise CorpusError("no utterance matches the selection", path=release.root)
+    for utt in selected:
+        if not (utt.record.get("markers_path") and utt.record.get("face_glb_path")):
+            if skipped is not None:
+                skipped.append(utt.utterance_id)
+            continue
+        groups.setdefault((utt.speaker, utt.pattern), []).append(utt)
     written = []
     for (spk, pat), utts in sorted(groups.items()):
         title = f"{release.root.name}: {spk} / {pat}"

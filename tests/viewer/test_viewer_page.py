@@ -71,7 +71,10 @@ def _run(chromium: str, profile: Path, *args: str) -> subprocess.CompletedProces
 def pages(sample_release, tmp_path_factory) -> list[Path]:
     out = tmp_path_factory.mktemp("viewer")
     release = open_release(sample_release)
-    return write_pages(release, out, pattern=["full", "half"])
+    written = write_pages(release, out, pattern=["full", "half"])
+    for page in written:  # the release's MP4 proxies are what the pages play
+        assert '"video_source":"proxy"' in page.read_text()
+    return written
 
 
 def test_pages_load_without_console_errors_and_durations_agree(

@@ -328,3 +328,13 @@ def qc_outputs():
         for pattern in patterns
         for name in QC_FILES
     ]
+
+
+def viewer_pages():
+    """Every viewer page (rule all asks for them)."""
+    return [
+        f"results/viewer/{sid}-{pattern}.html"
+        for sid, patterns in SESSION.items()
+        for pattern in patterns
+        if has_face(pattern)
+    ]
