@@ -1,27 +1,32 @@
-"""Full-scale benchmark of the whole workflow on one generated pattern session (issue #8).
+"""Full-scale benchmark of the whole workflow on one generated pattern session (issue #17).
 
 Generates a raw session of the ``full`` pattern (by default the whole inventory: 875
-items, realistic item and pause lengths, about 50 minutes of DV in takes of 7.5-9
+items, realistic item and pause lengths, about 45 minutes of DV in takes of 7.5-9
 minutes), builds it with ``snakemake -c2`` in a scratch copy of the workflow, and prints:
 
-* the build: wall time, number of jobs, time per stage (sum and max of the per-job
-  Snakemake benchmark TSVs, by rule family), peak RSS of the largest job, bytes read and
-  written (per-job ``io_in``/``io_out``, the whole tree's block I/O from ``wait4``, and
-  ``du`` of ``results/`` + ``corpus/`` with hard links counted once);
-* the I/O floor measured in the same run on the same disk: ``cp -r`` of the raw pattern
-  directory and ``sha256sum`` of its files, and the ratio of the build to that floor;
+* the floor, measured in the same run on the same bytes and disk: ``cp -r`` of the raw
+  pattern directory plus SHA-256 of its files by the release's own function
+  (``hashlib``, the honest floor), with coreutils ``sha256sum`` beside it (the floor of
+  earlier runs); the build's ratio to both;
+* the build: wall time, number of jobs, and per stage (rule family: a rule's name
+  without ``_<speaker>_<pattern>_<take>``, so a new stage gets its own line) the sum and
+  max of job time, CPU seconds, peak RSS, bytes written (``io_out``, ``wchar``) against
+  the bytes the stage must write (the size of its jobs' declared outputs);
 * the parse cost: ``snakemake --list-rules`` (parse only) and ``snakemake -n`` (parse and
-  DAG) on the full-size session;
+  DAG) on the full-size session, before and after the build;
 * a no-op rebuild (nothing changed; "Nothing to be done" is checked; these quick
-  commands run ``--repeat`` times, 3 by default, and the median is kept) and an incremental
-  rebuild after one cut's ``tc_out`` of one take moves by one frame (which jobs re-ran,
-  why, and the time as a fraction of the full build); the corpus patch version is bumped
-  with it, since the release refuses new content under an already released version;
-* per take: its length and the peak RSS of its segment, normalize and facemap jobs (does
-  memory grow with take length?).
+  commands run ``--repeat`` times, 3 by default, and the median is kept);
+* two incremental rebuilds: after one cut's ``tc_out`` of one take moves by one frame,
+  then after ten more cuts move, spread over every take (which jobs re-ran, why, and the
+  time as a fraction of the full build); the corpus patch version is bumped with each,
+  since the release refuses new content under an already released version;
+* per take: its length and the time and peak RSS of each of its per-take jobs (does
+  memory grow with take length?);
+* the growth of ``snakemake -n`` with the corpus: ``benchmarks/dag_growth.py`` on 1, 4
+  and 16 copies of the pattern (``--no-growth`` to skip).
 
-The figures also go to a JSON file. Nothing is timed against a threshold here: the
-targets of the issue are reported as met or missed.
+The figures also go to a JSON file. Nothing is timed against a threshold here: every
+target of the issue is printed as met or missed with its figure.
 
 Peak RSS is measured two ways. Snakemake's ``max_rss`` sums the RSS of a job's process
 tree, sampled every 0.5 s for the first 15 s and every 30 s after that, so it can miss a
@@ -83,13 +88,28 @@ DV_FRAME_BYTES = 120_000
 FRAME_S = 1001 / 30000
 POLL_S = 0.5
 LOAD_EVERY_S = 10.0
-#: targets of issue #8 (figures to report, not test thresholds)
+#: targets of issue #17 (figures to report, not test thresholds)
 TARGET_FLOOR_RATIO = 2.0
-TARGET_NOOP_S = 5.0
-TARGET_INCREMENTAL_FRACTION = 0.10
-TARGET_PEAK_RSS_MB = 1536.0
-#: per-take job families (rule name = <family>_<speaker>_<pattern>_<take>)
+TARGET_NOOP_S = 2.0
+TARGET_DRY_RUN_BUILT_S = 2.0
+TARGET_GROWTH_S = 10.0
+TARGET_GROWTH_MB = 400.0
+GROWTH_PATTERNS = (1, 4, 16)
+TARGET_ONE_CUT_FRACTION = 0.10
+TARGET_TEN_CUTS_FRACTION = 0.25
+TEN_CUTS = 10
+TARGET_PEAK_RSS_MB = 1024.0
+#: per-take job families always expected (rule name = <family>_<speaker>_<pattern>_<take>);
+#: other per-take families (new stages) are found from the rule names of the build
 TAKE_FAMILIES = ("segment", "normalize", "facemap", "proxy", "qc_take")
+#: the floor's hash: the release's own function, in a Python process of the snapshot
+HASHLIB_CODE = """\
+import sys
+from corpus_tools.release.manifest import sha256_file
+with open(sys.argv[1]) as fh:
+    for path in fh.read().splitlines():
+        print(f"{sha256_file(path).sha256}  {path}")
+"""
 
 
 # ----------------------------------------------------------------------------- running
@@ -124,6 +144,7 @@ class ProcRecord:
     first_s: float
     last_s: float
     hwm_mb: float = 0.0
+    cpu_s: float = 0.0
     rchar: int = 0
     wchar: int = 0
     read_bytes: int = 0
@@ -180,6 +201,8 @@ class Poller:
                     if line.startswith("VmHWM:"):
                         rec.hwm_mb = max(rec.hwm_mb, int(line.split()[1]) / 1024)
                         break
+            times = proc.cpu_times()
+            rec.cpu_s = round(times.user + times.system, 2)
             with open(f"/proc/{proc.pid}/io") as fh:
                 io = dict(line.split(": ") for line in fh.read().splitlines())
             rec.rchar, rec.wchar = int(io["rchar"]), int(io["wchar"])
@@ -384,7 +407,16 @@ def du_unique(paths: list[Path]) -> dict[str, int]:
 
 
 def io_floor(src: Path, scratch: Path, env: dict[str, str], logs: Path) -> dict[str, Any]:
-    """Time ``cp -r`` of ``src`` to the scratch disk and ``sha256sum`` of its files."""
+    """Copy and hash the raw pattern directory: the least any build of it must do.
+
+    ``cp -r`` to the scratch disk (coreutils: ``copy_file_range`` in the kernel), then
+    SHA-256 of every file twice: with the release's own function
+    (:func:`corpus_tools.release.manifest.sha256_file`, ``hashlib``) in a Python process
+    of the snapshot, and with coreutils ``sha256sum``. Both hashes must agree (same
+    bytes). The honest floor is copy + ``hashlib``; copy + ``sha256sum`` is kept for
+    comparison with earlier runs (``sha256sum`` is much slower than OpenSSL's SHA-256 on
+    CPUs with SHA extensions).
+    """
     files = _files(src)
     nbytes = sum(p.stat().st_size for p in files)
     copy_dst = scratch / "floor-copy"
@@ -393,18 +425,37 @@ def io_floor(src: Path, scratch: Path, env: dict[str, str], logs: Path) -> dict[
     )
     _check(cp, "cp -r")
     shutil.rmtree(copy_dst)
+    listing = logs / "floor-files.txt"
+    listing.write_text("".join(f"{p}\n" for p in files))
+    py = run(
+        [sys.executable, "-c", HASHLIB_CODE, str(listing)],
+        cwd=scratch,
+        env=env,
+        log=logs / "hashlib.log",
+    )
+    _check(py, "hashlib sha256")
     sha = run(
         ["sha256sum", *map(str, files)], cwd=scratch, env=env, log=logs / "sha256sum.log"
     )
     _check(sha, "sha256sum")
+    same = Path(py.log).read_text() == Path(sha.log).read_text()
+    if not same:
+        raise RuntimeError(f"hashlib and sha256sum disagree: {py.log} vs {sha.log}")
     return {
         "bytes": nbytes,
         "files": len(files),
         "cp_s": cp.wall_s,
+        "cp_cpu_s": cp.cpu_s,
         "cp_MB_s": round(nbytes / 1e6 / cp.wall_s, 1),
+        "hashlib_s": py.wall_s,
+        "hashlib_cpu_s": py.cpu_s,
+        "hashlib_MB_s": round(nbytes / 1e6 / py.wall_s, 1),
         "sha256sum_s": sha.wall_s,
+        "sha256sum_cpu_s": sha.cpu_s,
         "sha256sum_MB_s": round(nbytes / 1e6 / sha.wall_s, 1),
-        "floor_s": round(cp.wall_s + sha.wall_s, 2),
+        "same_digests": same,
+        "floor_s": round(cp.wall_s + py.wall_s, 2),
+        "floor_sha256sum_s": round(cp.wall_s + sha.wall_s, 2),
     }
 
 
@@ -412,13 +463,44 @@ def io_floor(src: Path, scratch: Path, env: dict[str, str], logs: Path) -> dict[
 
 
 def _family(rel: Path) -> str:
-    """Rule family of a benchmark TSV path relative to results/benchmarks."""
+    """Rule family of a benchmark TSV path relative to results/benchmarks (no log entry)."""
     parts = rel.parts
     if parts[0] in ("release", "sample"):
         return parts[0]
     if len(parts) == 3:  # <speaker>/<pattern>/<rule>.tsv
         return rel.stem
     return parts[2]  # <speaker>/<pattern>/<family>/<take>.tsv
+
+
+def rule_family(rule: str) -> str:
+    """A rule's family: its name without the ``_<speaker>_<pattern>_<take>`` of a take rule.
+
+    ``segment_FULL_full_full_t1`` -> ``segment``; a wildcard rule (``sync``) is its own
+    family. A new stage gets its own line this way without being named here.
+    """
+    return rule.split(f"_{SPEAKER}_", 1)[0]
+
+
+def job_blocks(text: str) -> list[dict[str, Any]]:
+    """The jobs a Snakemake log announces: ``rule``, ``output`` (list) and ``benchmark``."""
+    jobs: list[dict[str, Any]] = []
+    current: dict[str, Any] | None = None
+    for line in text.splitlines():
+        match = re.match(r"^(?:local)?(?:rule|checkpoint) (\S+):$", line)
+        if match:
+            current = {"rule": match.group(1), "output": [], "benchmark": None}
+            jobs.append(current)
+            continue
+        if not line.startswith("    "):
+            current = None
+        if current is None:
+            continue
+        key, _, value = line.strip().partition(": ")
+        if key == "output":
+            current["output"] = value.split(", ")
+        elif key == "benchmark":
+            current["benchmark"] = value
+    return jobs
 
 
 def _num(value: str | None) -> float | None:
@@ -428,9 +510,17 @@ def _num(value: str | None) -> float | None:
         return None
 
 
-def read_benchmarks(wf: Path, since: float | None = None) -> list[dict[str, Any]]:
-    """One record per Snakemake benchmark TSV (newer than ``since``, a wall-clock time)."""
+def read_benchmarks(
+    wf: Path, since: float | None = None, log_text: str = ""
+) -> list[dict[str, Any]]:
+    """One record per Snakemake benchmark TSV (newer than ``since``, a wall-clock time).
+
+    The job's rule and declared outputs come from the run's log (``log_text``): the
+    family is the rule's (:func:`rule_family`), ``declared_bytes`` the size of the
+    outputs the job declared, as found after the run.
+    """
     root = wf / "results" / "benchmarks"
+    by_bench = {j["benchmark"]: j for j in job_blocks(log_text) if j["benchmark"]}
     jobs = []
     for path in sorted(root.rglob("*.tsv")):
         if since is not None and path.stat().st_mtime < since:
@@ -438,15 +528,23 @@ def read_benchmarks(wf: Path, since: float | None = None) -> list[dict[str, Any]
         with open(path, newline="") as fh:
             row = next(csv.DictReader(fh, delimiter="\t"))
         rel = path.relative_to(root)
+        block = by_bench.get(str(path.relative_to(wf)))
+        declared = None
+        if block is not None:
+            declared = sum(
+                (wf / out).stat().st_size for out in block["output"] if (wf / out).is_file()
+            )
         jobs.append(
             {
                 "job": str(rel.with_suffix("")),
-                "family": _family(rel),
+                "rule": block["rule"] if block else None,
+                "family": rule_family(block["rule"]) if block else _family(rel),
                 "s": _num(row.get("s")),
                 "max_rss_mb": _num(row.get("max_rss")),
                 "io_in_mb": _num(row.get("io_in")),
                 "io_out_mb": _num(row.get("io_out")),
                 "cpu_time_s": _num(row.get("cpu_time")),
+                "declared_mb": round(declared / 2**20, 1) if declared is not None else None,
             }
         )
     return jobs
@@ -463,7 +561,13 @@ def _sum(values: list[float | None]) -> float | None:
 
 
 def stage_table(jobs: list[dict[str, Any]], procs: list[ProcRecord]) -> dict[str, Any]:
-    """Per rule family: jobs, sum/max time, peak RSS (benchmark and VmHWM), I/O."""
+    """Per rule family: jobs, time, CPU, peak RSS, bytes written against bytes declared.
+
+    ``sum_s``/``max_s``/``cpu_s``/``io_out_mb`` are from the benchmark TSVs (Snakemake
+    samples the job's process tree); ``proc_cpu_s``, ``wchar_mb`` and ``max_hwm_mb`` from
+    the poller's last look at each ``corpus-tools`` process (its own counters).
+    ``declared_mb`` is what the stage must write: the size of its jobs' declared outputs.
+    """
     table: dict[str, Any] = {}
     for fam in sorted({j["family"] for j in jobs}, key=_stage_order):
         rows = [j for j in jobs if j["family"] == fam]
@@ -472,10 +576,13 @@ def stage_table(jobs: list[dict[str, Any]], procs: list[ProcRecord]) -> dict[str
             "jobs": len(rows),
             "sum_s": _sum([r["s"] for r in rows]),
             "max_s": _max([r["s"] for r in rows]),
+            "cpu_s": _sum([r["cpu_time_s"] for r in rows]),
+            "proc_cpu_s": round(sum(p.cpu_s for p in seen), 1) if seen else None,
             "max_rss_mb": _max([r["max_rss_mb"] for r in rows]),
             "max_hwm_mb": _max([p.hwm_mb for p in seen]),
             "io_in_mb": _sum([r["io_in_mb"] for r in rows]),
             "io_out_mb": _sum([r["io_out_mb"] for r in rows]),
+            "declared_mb": _sum([r["declared_mb"] for r in rows]),
             "rchar_mb": round(sum(p.rchar for p in seen) / 2**20, 1) if seen else None,
             "wchar_mb": round(sum(p.wchar for p in seen) / 2**20, 1) if seen else None,
             "span_s": (
@@ -496,7 +603,12 @@ def _stage_order(fam: str) -> int:
 
 
 def _proc_family(rec: ProcRecord) -> str:
-    """The rule family of a polled process (``facemap --figure`` alone: the figure rule)."""
+    """The rule family of a polled process (``facemap --figure`` alone: the figure rule).
+
+    A ``corpus-tools <stage>`` process counts for the family of the same name (``-`` as
+    ``_``): true of every stage so far; a new stage whose sub-command and rule family
+    differ gets no poller figures (its benchmark TSV figures are still there).
+    """
     if rec.stage == "facemap" and rec.key.endswith(".png"):
         return "facemap_figure"
     return rec.stage.replace("-", "_")  # qc-take: the qc_take rules
@@ -551,34 +663,69 @@ def job_reasons(text: str) -> dict[str, str]:
 # ------------------------------------------------------------------------ incremental
 
 
-def change_one_cut(pattern_dir: Path) -> dict[str, Any]:
-    """Move one cut's ``tc_out`` one frame earlier: the middle item of the middle take."""
-    takes_path, cuts_path = pattern_dir / "takes.tsv", pattern_dir / "cuts.tsv"
-    with open(takes_path, newline="") as fh:
+def _read_cuts(pattern_dir: Path) -> tuple[list[str], list[str], list[dict[str, str]]]:
+    with open(pattern_dir / "takes.tsv", newline="") as fh:
         takes = [r["take"] for r in csv.DictReader(fh, delimiter="\t")]
-    with open(cuts_path, newline="") as fh:
+    with open(pattern_dir / "cuts.tsv", newline="") as fh:
         reader = csv.DictReader(fh, delimiter="\t")
-        fields, cuts = reader.fieldnames, list(reader)
-    take = takes[len(takes) // 2]
-    in_take = [i for i, c in enumerate(cuts) if c["take"] == take]
-    row = cuts[in_take[len(in_take) // 2]]
-    old = row["tc_out"]
-    new_frame = parse_timecode(old) - 1
-    if new_frame <= parse_timecode(row["tc_in"]):
-        raise RuntimeError(f"cut {row['item_id']} is one frame long; cannot shorten it")
-    row["tc_out"] = format_timecode(new_frame)
+        cuts = list(reader)
+    return takes, list(reader.fieldnames or ()), cuts
+
+
+def _shorten(pattern_dir: Path, fields: list[str], cuts: list[dict[str, str]], rows):
+    """``tc_out`` of ``cuts[i]`` for ``i`` in ``rows`` one frame earlier; a new cuts.tsv."""
+    changes = []
+    for i in rows:
+        row = cuts[i]
+        old = row["tc_out"]
+        new_frame = parse_timecode(old) - 1
+        if new_frame <= parse_timecode(row["tc_in"]):
+            raise RuntimeError(f"cut {row['item_id']} is one frame long; cannot shorten it")
+        row["tc_out"] = format_timecode(new_frame)
+        changes.append(
+            {
+                "take": row["take"],
+                "item_id": row["item_id"],
+                "tc_out_old": old,
+                "tc_out_new": row["tc_out"],
+            }
+        )
+    cuts_path = pattern_dir / "cuts.tsv"
     tmp = cuts_path.with_suffix(".tsv.tmp")
     with open(tmp, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fields, delimiter="\t", lineterminator="\n")
         writer.writeheader()
         writer.writerows(cuts)
     os.replace(tmp, cuts_path)  # a new file: never writes through a hard link
-    return {
-        "take": take,
-        "item_id": row["item_id"],
-        "tc_out_old": old,
-        "tc_out_new": row["tc_out"],
-    }
+    return changes
+
+
+def change_one_cut(pattern_dir: Path) -> dict[str, Any]:
+    """Move one cut's ``tc_out`` one frame earlier: the middle item of the middle take."""
+    takes, fields, cuts = _read_cuts(pattern_dir)
+    take = takes[len(takes) // 2]
+    in_take = [i for i, c in enumerate(cuts) if c["take"] == take]
+    return _shorten(pattern_dir, fields, cuts, [in_take[len(in_take) // 2]])[0]
+
+
+def change_spread_cuts(pattern_dir: Path, n: int, skip: set[str]) -> list[dict[str, Any]]:
+    """Move ``n`` cuts' ``tc_out`` one frame earlier, spread over every take of the pattern.
+
+    The takes get ``n // takes`` cuts each, the first ``n % takes`` one more (fewer in a
+    take with fewer items); within a take they are evenly spaced over its items not in
+    ``skip`` (changed before).
+    """
+    takes, fields, cuts = _read_cuts(pattern_dir)
+    if n < len(takes):
+        raise RuntimeError(f"{n} cuts cannot touch every one of {len(takes)} takes")
+    rows = []
+    for t, take in enumerate(takes):
+        free = [
+            i for i, c in enumerate(cuts) if c["take"] == take and c["item_id"] not in skip
+        ]
+        count = min(n // len(takes) + (1 if t < n % len(takes) else 0), len(free))
+        rows += [free[int((j + 0.5) * len(free) / count)] for j in range(count)]
+    return _shorten(pattern_dir, fields, cuts, rows)
 
 
 def bump_version(wf: Path) -> str:
@@ -591,20 +738,25 @@ def bump_version(wf: Path) -> str:
     return cfg["corpus"]["version"]
 
 
-def classify_rerun(stats: dict[str, int], take: str) -> dict[str, Any]:
-    """Split the re-run rules into that take's jobs, pattern/corpus-level ones and others.
+def classify_rerun(stats: dict[str, int], takes: list[str]) -> dict[str, Any]:
+    """Split the re-run rules into the changed takes' jobs, pattern/corpus ones and others.
 
     The pattern's ``plan`` reads the changed cut list and ``qc`` summarises the pattern;
-    ``release`` and ``all`` are the corpus. Any other take's job is unexpected.
+    ``release`` and ``all`` are the corpus. A take rule of another take, or a wildcard
+    rule's job (probe, sync: they do not read cuts), is unexpected; a changed take's
+    segment, normalize, facemap or qc_take job that did not re-run is missing.
     """
     rules = {r: c for r, c in stats.items() if r != "total"}
-    expected = {f"{fam}_{SPEAKER}_{PATTERN}_{take}" for fam in TAKE_FAMILIES}
+    suffixes = tuple(f"_{SPEAKER}_{PATTERN}_{take}" for take in takes)
+    expected = {f"{fam}{suffix}" for fam in TAKE_FAMILIES for suffix in suffixes}
     level = {"plan", "qc", "release", "all"}
     return {
         "rules": rules,
         "jobs": stats.get("total", 0),
         "pattern_or_corpus_level": sorted(r for r in rules if r in level),
-        "unexpected": sorted(r for r in rules if r not in expected | level),
+        "unexpected": sorted(
+            r for r in rules if r not in level and not r.endswith(suffixes)
+        ),
         "missing": sorted(expected - set(rules)),
     }
 
@@ -612,17 +764,27 @@ def classify_rerun(stats: dict[str, int], take: str) -> dict[str, Any]:
 # ---------------------------------------------------------------------------- per take
 
 
+def take_families(jobs: list[dict[str, Any]], takes: list[str]) -> list[str]:
+    """Families with one job per take (a benchmark TSV `.../<family>/<take>`), in order."""
+    fams = {j["family"] for j in jobs for t in takes if j["job"].endswith(f"/{t}")}
+    return sorted(fams, key=lambda f: (_stage_order(f), f))
+
+
 def per_take(raw_pattern: Path, jobs: list[dict[str, Any]], procs: list[ProcRecord]):
-    """Per take: DV length and the peak RSS of its per-take jobs."""
+    """Per take: DV length and the time and peak RSS of each of its per-take jobs."""
     with open(raw_pattern / "takes.tsv", newline="") as fh:
         takes = list(csv.DictReader(fh, delimiter="\t"))
+    families = take_families(jobs, [row["take"] for row in takes])
     out = []
     for row in takes:
         take = row["take"]
         n_frames = (raw_pattern / row["dv"]).stat().st_size // DV_FRAME_BYTES
         entry: dict[str, Any] = {"take": take, "dv_min": round(n_frames * FRAME_S / 60, 2)}
-        for fam in ("probe", "sync", *TAKE_FAMILIES):
-            job = next((j for j in jobs if j["job"].endswith(f"{fam}/{take}")), None)
+        for fam in families:
+            job = next(
+                (j for j in jobs if j["family"] == fam and j["job"].endswith(f"/{take}")),
+                None,
+            )
             recs = [p for p in procs if _proc_family(p) == fam and _proc_take(p, take)]
             entry[f"{fam}_s"] = job["s"] if job else None
             entry[f"{fam}_rss_mb"] = job["max_rss_mb"] if job else None
@@ -646,6 +808,10 @@ def _fmt(value: Any, unit: str = "") -> str:
     return f"{value}{unit}"
 
 
+def _rate(mb: float | None, s: float | None) -> str:
+    return f"{mb / s:,.0f}" if mb and s else "NA"
+
+
 def print_report(fig: dict[str, Any]) -> None:
     b, f = fig["build"], fig["floor"]
     print()
@@ -656,9 +822,10 @@ def print_report(fig: dict[str, Any]) -> None:
         + (f"generated in {fig['generate_s']:.0f} s" if fig["generate_s"] else "reused")
     )
     print(
+        f"code: {fig['code']['commit'][:10]} ({fig['code']['source']}); "
         f"load average during the build: min {fig['load']['min']:.2f} "
         f"mean {fig['load']['mean']:.2f} max {fig['load']['max']:.2f} "
-        f"(2 cores, shared)"
+        f"(2 cores, shared with other users: ratios are measured in this same run)"
     )
     print(
         f"quick commands (snakemake --version, --list-rules, -n, no-op): median of "
@@ -676,6 +843,7 @@ def print_report(fig: dict[str, Any]) -> None:
         ("  largest job", b["max_job"]),
         ("bytes read, jobs' io_in (sum)", f"{_fmt(b['io_in_mb'])} MB"),
         ("bytes written, jobs' io_out (sum)", f"{_fmt(b['io_out_mb'])} MB"),
+        ("bytes declared as outputs (sum)", f"{_fmt(b['declared_mb'])} MB"),
         ("bytes read by jobs (rchar, incl. cache)", f"{_fmt(b['rchar_mb'])} MB"),
         ("bytes written by jobs (wchar)", f"{_fmt(b['wchar_mb'])} MB"),
         (
@@ -683,13 +851,24 @@ def print_report(fig: dict[str, Any]) -> None:
             f"{b['fs_read_bytes'] / 2**20:,.0f} / {b['fs_write_bytes'] / 2**20:,.0f} MB",
         ),
         ("products: results+corpus (du, links once)", f"{b['du']['bytes'] / 1e9:.2f} GB"),
-        ("I/O floor: cp -r raw", f"{f['cp_s']:.1f} s ({f['cp_MB_s']:.0f} MB/s)"),
+        ("floor: cp -r raw", f"{f['cp_s']:.1f} s ({f['cp_MB_s']:.0f} MB/s)"),
         (
-            "I/O floor: sha256sum raw",
+            "floor: SHA-256 by hashlib (the release's)",
+            f"{f['hashlib_s']:.1f} s ({f['hashlib_MB_s']:.0f} MB/s)",
+        ),
+        (
+            "floor: SHA-256 by coreutils sha256sum",
             f"{f['sha256sum_s']:.1f} s ({f['sha256sum_MB_s']:.0f} MB/s)",
         ),
-        ("I/O floor (cp + sha256sum)", f"{f['floor_s']:.1f} s"),
-        ("build / floor", f"{fig['ratio_build_floor']:.2f}x"),
+        ("honest floor (cp + hashlib)", f"{f['floor_s']:.1f} s"),
+        ("old floor (cp + sha256sum)", f"{f['floor_sha256sum_s']:.1f} s"),
+        ("build / honest floor", f"{fig['ratio_build_floor']:.2f}x"),
+        ("build / old floor", f"{fig['ratio_build_floor_sha256sum']:.2f}x"),
+        (
+            "CPU: build tree / honest floor",
+            f"{b['cpu_s']:.0f} / {f['cp_cpu_s'] + f['hashlib_cpu_s']:.0f} s = "
+            f"{b['cpu_s'] / max(f['cp_cpu_s'] + f['hashlib_cpu_s'], 0.01):.2f}x",
+        ),
         ("snakemake --version (startup)", f"{fig['parse']['version_s']:.2f} s"),
         ("snakemake --list-rules (parse)", f"{fig['parse']['list_rules_s']:.2f} s"),
         ("snakemake -n, nothing built (parse + DAG)", f"{fig['parse']['dry_run_s']:.2f} s"),
@@ -699,52 +878,86 @@ def print_report(fig: dict[str, Any]) -> None:
             f"{fig['noop']['wall_s']:.2f} s "
             f"({'nothing to be done' if fig['noop']['nothing_to_do'] else 'RAN JOBS'})",
         ),
-        (
-            "incremental rebuild (one cut)",
-            f"{fig['incremental']['wall_s']:.1f} s "
-            f"({fig['incremental']['fraction']:.1%} of full)",
-        ),
-        ("  jobs re-run", str(fig["incremental"]["jobs"])),
     ]
+    for key in ("incremental", "ten_cuts"):
+        inc = fig.get(key)
+        if inc:
+            n = len(inc["change"]) if isinstance(inc["change"], list) else 1
+            rows.append(
+                (
+                    f"rebuild after {n} changed cut{'s' if n > 1 else ''}",
+                    f"{inc['wall_s']:.1f} s ({inc['fraction']:.1%} of full)",
+                )
+            )
+            rows.append(("  jobs re-run", str(inc["jobs"])))
     for name, value in rows:
         print(f"{name:44s} {value:>14s}")
     print()
+    print("per stage (rule family; benchmark TSVs + the poller; 'decl.' = the size of the")
+    print("outputs the stage's jobs declare, what it must write; wch/decl = bytes written")
+    print("by its processes (wchar) per byte declared; MB/s = declared MB per job second):")
     print(
-        f"{'stage':15s} {'jobs':>5s} {'sum s':>8s} {'max s':>8s} {'span s':>8s} "
-        f"{'rss MB':>7s} {'hwm MB':>7s} {'in MB':>8s} {'out MB':>8s}"
+        f"{'stage':15s} {'jobs':>4s} {'sum s':>7s} {'max s':>6s} {'CPU s':>7s} "
+        f"{'hwm MB':>6s} {'in MB':>7s} {'out MB':>7s} {'wchar':>7s} {'decl.':>7s} "
+        f"{'wch/decl':>8s} {'MB/s':>5s}"
     )
-    for fam, s in b["stages"].items():
+    for fam, st in b["stages"].items():
+        cpu = st["cpu_s"] if st["cpu_s"] is not None else st["proc_cpu_s"]
+        written = st["wchar_mb"] if st["wchar_mb"] is not None else st["io_out_mb"]
+        ratio = (
+            f"{written / st['declared_mb']:.2f}"
+            if written is not None and st["declared_mb"]
+            else "NA"
+        )
         print(
-            f"{fam:15s} {s['jobs']:5d} {_fmt(s['sum_s']):>8s} {_fmt(s['max_s']):>8s} "
-            f"{_fmt(s['span_s']):>8s} {_fmt(s['max_rss_mb']):>7s} "
-            f"{_fmt(s['max_hwm_mb']):>7s} {_fmt(s['io_in_mb']):>8s} "
-            f"{_fmt(s['io_out_mb']):>8s}"
+            f"{fam:15s} {st['jobs']:4d} {_fmt(st['sum_s']):>7s} {_fmt(st['max_s']):>6s} "
+            f"{_fmt(cpu):>7s} {_fmt(st['max_hwm_mb']):>6s} {_fmt(st['io_in_mb']):>7s} "
+            f"{_fmt(st['io_out_mb']):>7s} {_fmt(st['wchar_mb']):>7s} "
+            f"{_fmt(st['declared_mb']):>7s} {ratio:>8s} "
+            f"{_rate(st['declared_mb'], st['sum_s']):>5s}"
         )
     print()
+    fams = fig.get("take_families", list(TAKE_FAMILIES))
     print(
         f"{'take':10s} {'DV min':>6s} "
-        + " ".join(f"{fam + ' s':>11s} {'hwm MB':>6s}" for fam in TAKE_FAMILIES)
+        + " ".join(f"{fam[:9] + ' s':>11s} {'hwm MB':>6s}" for fam in fams)
     )
     for t in fig["takes"]:
         print(
             f"{t['take']:10s} {t['dv_min']:6.2f} "
             + " ".join(
-                f"{_fmt(t[fam + '_s']):>11s} {_fmt(t[fam + '_hwm_mb']):>6s}"
-                for fam in TAKE_FAMILIES
+                f"{_fmt(t.get(fam + '_s')):>11s} {_fmt(t.get(fam + '_hwm_mb')):>6s}"
+                for fam in fams
             )
         )
-    inc = fig["incremental"]
-    print()
-    print(f"incremental change: {inc['change']}")
-    print(f"re-run rules: {inc['rules']}")
-    print(f"pattern/corpus-level re-runs: {inc['pattern_or_corpus_level']}")
-    if inc["unexpected"]:
-        print(f"UNEXPECTED re-runs: {inc['unexpected']}")
-        for rule in inc["unexpected"][:3]:
-            print(f"  reason {rule}: {inc['reasons'].get(rule, '?')}")
+    growth = fig.get("growth")
+    if growth and growth.get("rows"):
+        print()
+        print("growth: snakemake -n, nothing built, N full-size patterns (median)")
+        for row in growth["rows"]:
+            print(
+                f"  {row['patterns']:3d} patterns {row['jobs']:>6} jobs "
+                f"{row['dry_run_s']:7.2f} s ({row['dry_run_cpu_s']:.2f} s CPU) "
+                f"{row['max_rss_mb']:7.0f} MB"
+            )
+    for key in ("incremental", "ten_cuts"):
+        inc = fig.get(key)
+        if not inc:
+            continue
+        print()
+        print(f"{key}: {inc['change']}")
+        print(f"  re-run rules: {inc['rules']}")
+        print(f"  pattern/corpus-level re-runs: {inc['pattern_or_corpus_level']}")
+        if inc["unexpected"]:
+            print(f"  UNEXPECTED re-runs: {inc['unexpected']}")
+            for rule in inc["unexpected"][:3]:
+                print(f"    reason {rule}: {inc['reasons'].get(rule, '?')}")
+        if inc["missing"]:
+            print(f"  MISSING re-runs: {inc['missing']}")
     print()
     for name, t in fig["targets"].items():
-        print(f"target {name:28s} {'met' if t['met'] else 'MISSED':6s} {t['figure']}")
+        state = {True: "met", False: "MISSED", None: "not run"}[t["met"]]
+        print(f"target {name:40s} {state:7s} {t['figure']}")
 
 
 # -------------------------------------------------------------------------------- main
@@ -775,6 +988,18 @@ def main(argv: list[str] | None = None) -> int:
         "--repeat", type=int, default=3, help="runs of each quick command (median kept)"
     )
     parser.add_argument(
+        "--no-ten-cuts",
+        dest="ten_cuts",
+        action="store_false",
+        help="skip the rebuild after ten changed cuts spread over every take",
+    )
+    parser.add_argument(
+        "--no-growth",
+        dest="growth",
+        action="store_false",
+        help="skip benchmarks/dag_growth.py (snakemake -n on 1, 4, 16 patterns)",
+    )
+    parser.add_argument(
         "--json",
         type=Path,
         default=Path(tempfile.gettempdir()) / "full_session.json",
@@ -787,7 +1012,7 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     marker = work / ".full_session"
     if marker.exists():  # a previous run of this script: drop its build, keep raw/
-        for name in ("wf", "view", "logs", "floor-copy"):
+        for name in ("wf", "view", "logs", "floor-copy", "growth"):
             shutil.rmtree(work / name, ignore_errors=True)
     elif any(work.iterdir()):
         raise SystemExit(f"{work}: not empty and not a work directory of this script")
@@ -815,7 +1040,7 @@ def _step(msg: str) -> None:
 
 def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any]:
     fig: dict[str, Any] = {
-        "issue": 8,
+        "issue": 17,
         "host": {
             "cpus": os.cpu_count(),
             "mem_total_gb": round(psutil.virtual_memory().total / 1e9, 1),
@@ -930,9 +1155,10 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
         _step(f"BUILD FAILED (exit {build.returncode}); log {build.log}")
         print(_tail(build.log, 80), flush=True)
     _step(f"build finished in {build.wall_s:.0f} s (exit {build.returncode})")
-    jobs = read_benchmarks(wf)
+    build_text = Path(build.log).read_text()
+    jobs = read_benchmarks(wf, log_text=build_text)
     procs = list(poller.procs.values())
-    stats = job_stats(Path(build.log).read_text())
+    stats = job_stats(build_text)
     stages = stage_table(jobs, procs)
     biggest = max(procs, key=lambda p: p.hwm_mb, default=None)
     biggest_bench = max(
@@ -954,6 +1180,7 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
         "max_job": f"{biggest.stage} {biggest.key}" if biggest else "NA",
         "io_in_mb": _sum([j["io_in_mb"] for j in jobs]),
         "io_out_mb": _sum([j["io_out_mb"] for j in jobs]),
+        "declared_mb": _sum([j["declared_mb"] for j in jobs]),
         "rchar_mb": round(sum(p.rchar for p in procs) / 2**20, 1),
         "wchar_mb": round(sum(p.wchar for p in procs) / 2**20, 1),
         "fs_read_bytes": build.fs_read_bytes,
@@ -965,7 +1192,11 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
         "processes": [asdict(p) for p in sorted(procs, key=lambda p: p.first_s)],
     }
     fig["ratio_build_floor"] = round(build.wall_s / fig["floor"]["floor_s"], 2)
+    fig["ratio_build_floor_sha256sum"] = round(
+        build.wall_s / fig["floor"]["floor_sha256sum_s"], 2
+    )
     fig["takes"] = per_take(pattern_dir, jobs, procs)
+    fig["take_families"] = take_families(jobs, [t["take"] for t in fig["takes"]])
 
     # dry run and no-op on the built session
     _step("snakemake -n and a no-op rebuild on the built session")
@@ -982,27 +1213,55 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
         "job_stats": job_stats(noop_text),
     }
 
-    # incremental: one cut of one take moves by one frame
-    change = change_one_cut(pattern_dir)
-    change["version"] = bump_version(wf)  # a released version never changes content
-    _step(f"incremental: {change}")
-    dry_inc = snake("dry_run_incremental", "-n")
-    inc_text = Path(dry_inc.log).read_text()
-    since = time.time()
-    inc = snake("incremental", f"-c{args.cores}")
-    inc_stats = job_stats(Path(inc.log).read_text())
-    fig["incremental"] = {
-        "change": change,
-        "wall_s": inc.wall_s,
-        "returncode": inc.returncode,
-        "fraction": round(inc.wall_s / build.wall_s, 4),
-        "dry_run_s": dry_inc.wall_s,
-        **classify_rerun(inc_stats, change["take"]),
-        "reasons": job_reasons(inc_text),
-        "jobs_detail": read_benchmarks(wf, since=since),
-    }
-    if inc.returncode != 0:
-        fig["incremental"]["log_tail"] = _tail(inc.log, 80)
+    def rebuild(name: str, changes: list[dict[str, Any]]) -> dict[str, Any]:
+        """Re-run the build after ``changes`` to the cut list (version bumped first)."""
+        version = bump_version(wf)  # a released version never changes content
+        _step(f"{name}: {len(changes)} cut(s) changed, version {version}")
+        dry = snake(f"dry_run_{name}", "-n")
+        since = time.time()
+        inc = snake(name, f"-c{args.cores}")
+        text = Path(inc.log).read_text()
+        out = {
+            "change": changes if len(changes) > 1 else changes[0],
+            "version": version,
+            "wall_s": inc.wall_s,
+            "returncode": inc.returncode,
+            "fraction": round(inc.wall_s / build.wall_s, 4),
+            "dry_run_s": dry.wall_s,
+            **classify_rerun(job_stats(text), sorted({c["take"] for c in changes})),
+            "reasons": job_reasons(Path(dry.log).read_text()),
+            "jobs_detail": read_benchmarks(wf, since=since, log_text=text),
+        }
+        if inc.returncode != 0:
+            out["log_tail"] = _tail(inc.log, 80)
+        _step(f"{name}: {inc.wall_s:.1f} s ({out['fraction']:.1%} of the build)")
+        return out
+
+    # one cut of one take moves by one frame; then ten cuts spread over every take
+    one = change_one_cut(pattern_dir)
+    fig["incremental"] = rebuild("incremental", [one])
+    if args.ten_cuts:
+        ten = change_spread_cuts(pattern_dir, TEN_CUTS, skip={one["item_id"]})
+        fig["ten_cuts"] = rebuild("ten_cuts", ten)
+
+    # growth of the parse and DAG cost with the number of patterns (nothing built)
+    if args.growth:
+        _step(f"growth: snakemake -n on {GROWTH_PATTERNS} full-size patterns")
+        growth_json = logs / "growth.json"
+        cmd = [sys.executable, str(REPO / "benchmarks" / "dag_growth.py")]
+        cmd += [
+            "--raw",
+            str(view),
+            "--snapshot",
+            str(wf),
+            "--workdir",
+            str(work / "growth"),
+        ]
+        cmd += ["--patterns", ",".join(map(str, GROWTH_PATTERNS))]
+        cmd += ["--repeat", str(args.repeat), "--json", str(growth_json)]
+        result = run(cmd, cwd=work, env=env, log=logs / "growth.log")
+        _check(result, "dag_growth.py")
+        fig["growth"] = json.loads(growth_json.read_text())
     fig["targets"] = targets(fig)
     fig["host"]["load_at_end"] = os.getloadavg()
     if args.keep:
@@ -1010,33 +1269,73 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
     return fig
 
 
+def _proxy_line(stages: dict[str, Any]) -> str:
+    """What the MP4 proxy stage adds (a family named like ``proxy``/``mp4``), if any."""
+    fams = [f for f in stages if "proxy" in f or "mp4" in f]
+    if not fams:
+        return "no MP4 proxy stage in this build"
+    parts = []
+    for fam in fams:
+        st = stages[fam]
+        parts.append(f"{fam} {_fmt(st['sum_s'])} s job time, {_fmt(st['cpu_s'])} s CPU")
+    return "MP4 proxies: " + "; ".join(parts)
+
+
 def targets(fig: dict[str, Any]) -> dict[str, Any]:
-    b, inc = fig["build"], fig["incremental"]
+    """Every target of issue #17: met (True), missed (False) or not run (None)."""
+    b, f = fig["build"], fig["floor"]
+    ok = b["returncode"] == 0
     peak = max(v for v in (b["max_job_rss_mb"], b["max_job_hwm_mb"], 0.0) if v is not None)
-    return {
-        "build <= 2x I/O floor": {
-            "met": b["returncode"] == 0 and fig["ratio_build_floor"] <= TARGET_FLOOR_RATIO,
-            "figure": f"{fig['ratio_build_floor']:.2f}x ({b['wall_s']:.0f} s vs "
-            f"{fig['floor']['floor_s']:.0f} s)",
+    out: dict[str, Any] = {
+        "build <= 2x honest floor": {
+            "met": ok and fig["ratio_build_floor"] <= TARGET_FLOOR_RATIO,
+            "figure": f"{fig['ratio_build_floor']:.2f}x ({b['wall_s']:.0f} s vs cp + "
+            f"hashlib {f['floor_s']:.0f} s; {fig['ratio_build_floor_sha256sum']:.2f}x "
+            f"cp + sha256sum {f['floor_sha256sum_s']:.0f} s); " + _proxy_line(b["stages"]),
         },
-        "no-op rebuild < 5 s": {
-            "met": fig["noop"]["nothing_to_do"] and fig["noop"]["wall_s"] < TARGET_NOOP_S,
+        "no-op rebuild <= 2 s": {
+            "met": fig["noop"]["nothing_to_do"] and fig["noop"]["wall_s"] <= TARGET_NOOP_S,
             "figure": f"{fig['noop']['wall_s']:.2f} s",
         },
-        "incremental: that take only": {
-            "met": inc["returncode"] == 0 and not inc["unexpected"] and not inc["missing"],
-            "figure": f"{inc['jobs']} jobs; unexpected {len(inc['unexpected'])}, "
-            f"missing {inc['missing']}",
-        },
-        "incremental < 10% of full": {
-            "met": inc["fraction"] < TARGET_INCREMENTAL_FRACTION,
-            "figure": f"{inc['fraction']:.1%} ({inc['wall_s']:.0f} s)",
-        },
-        "peak RSS of any job < 1.5 GB": {
-            "met": b["returncode"] == 0 and peak < TARGET_PEAK_RSS_MB,
-            "figure": f"{peak:.0f} MB ({b['max_job']})",
+        "snakemake -n, all built <= 2 s": {
+            "met": fig["parse"]["dry_run_built_s"] <= TARGET_DRY_RUN_BUILT_S,
+            "figure": f"{fig['parse']['dry_run_built_s']:.2f} s",
         },
     }
+    growth = fig.get("growth")
+    rows = {r["patterns"]: r for r in (growth or {}).get("rows", [])}
+    top = rows.get(max(GROWTH_PATTERNS))
+    out["growth: -n on 16 patterns <= 10 s, 400 MB"] = {
+        "met": None
+        if top is None
+        else top["dry_run_s"] <= TARGET_GROWTH_S and top["max_rss_mb"] <= TARGET_GROWTH_MB,
+        "figure": "not measured (--no-growth)"
+        if top is None
+        else ", ".join(
+            f"{n}: {r['dry_run_s']:.1f} s ({r['dry_run_cpu_s']:.1f} s CPU) "
+            f"{r['max_rss_mb']:.0f} MB"
+            for n, r in rows.items()
+        ),
+    }
+    for key, name, limit in (
+        ("incremental", "one changed cut <= 10% of the build", TARGET_ONE_CUT_FRACTION),
+        ("ten_cuts", "ten cuts over every take <= 25%", TARGET_TEN_CUTS_FRACTION),
+    ):
+        inc = fig.get(key)
+        if inc is None:
+            out[name] = {"met": None, "figure": "not run (--no-ten-cuts)"}
+            continue
+        clean = inc["returncode"] == 0 and not inc["unexpected"] and not inc["missing"]
+        out[name] = {
+            "met": clean and inc["fraction"] <= limit,
+            "figure": f"{inc['fraction']:.1%} ({inc['wall_s']:.0f} s, {inc['jobs']} jobs; "
+            f"unexpected {len(inc['unexpected'])}, missing {len(inc['missing'])})",
+        }
+    out["peak RSS of any job <= 1 GB"] = {
+        "met": ok and peak <= TARGET_PEAK_RSS_MB,
+        "figure": f"{peak:.0f} MB ({b['max_job']})",
+    }
+    return out
 
 
 if __name__ == "__main__":
