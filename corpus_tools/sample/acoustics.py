@@ -47,6 +47,27 @@ _FRAC_BETA = 9.0  # Kaiser window parameter of that sinc
 _DAT_GAINS = (0.9, 0.6)  # overhead cardioid, chest omni
 _DAT_CH1_EXTRA_NOISE_DB = 6.0  # the chest omni is the noisier channel
 
+HARD_CAMERA_ROOMS: dict[str, dict[str, object]] = {
+    name: {
+        "snr_db": snr,
+        "band_hz": (300.0, 3400.0),
+        "rt60_s": rt60,
+        "drr_db": drr,
+        "drr_band_hz": (300.0, 3400.0),
+    }
+    for name, (drr, rt60, snr) in {
+        "near": (-8.0, 0.3, 20.0),
+        "far": (-14.0, 0.2, 15.0),
+        "far_live": (-14.0, 0.5, 15.0),
+        "too_far": (-26.0, 0.5, 15.0),
+    }.items()
+}
+"""Keyword sets of :func:`iter_camera_mic` for the sync's hard cases: an on-camera mic a
+few metres from the speaker in an ordinary room (direct-to-reverberant ratio within the
+telephone band, RT60 0.2-0.5 s, a band-limited capsule and 15-20 dB of noise). ``far``
+and ``far_live`` are the worst the sync must handle (-14 dB); ``too_far`` lies beyond it
+and must be refused with its measured cause."""
+
 
 def dat_offset_s(take_start_s: float, start_s: float, drift_ppm: float) -> float:
     """DAT time (s, on the DAT's own clock) of a take's first DV frame.
@@ -179,21 +200,36 @@ def _bandpass_kernel(rate_hz: int, band_hz: tuple[float, float]) -> np.ndarray:
 
 
 def _reverb_kernel(
-    rate_hz: int, rng: np.random.Generator, rt60_s: float, drr_db: float
+    rate_hz: int,
+    rng: np.random.Generator,
+    rt60_s: float,
+    drr_db: float,
+    drr_band_hz: tuple[float, float] | None = None,
 ) -> np.ndarray:
     """Room impulse response: the direct sound at lag 0, then a decaying noise tail.
 
     The tail starts 3 ms after the direct sound, decays by 60 dB in ``rt60_s`` and carries
     ``-drr_db`` dB of the direct sound's energy; it is low-passed (air, walls) so the room
-    darkens the sound as a real one does.
+    darkens the sound as a real one does. Without ``drr_band_hz`` the energies are
+    full-band; since the tail is dark and the direct sound is a flat impulse, the ratio
+    within the speech band is then about 5 dB lower than ``drr_db``. With
+    ``drr_band_hz`` both energies are measured within that band (the ratio a listener
+    or a band-limited correlation sees; the usual definition for a real room, whose
+    direct and reverberant sound have similar spectra).
     """
     n = max(2, round(rt60_s * rate_hz))
     t = np.arange(n) / rate_hz
     tail = rng.standard_normal(n) * np.exp(-3.0 * np.log(10.0) * t / rt60_s)
     tail[: round(0.003 * rate_hz)] = 0.0
     tail = signal.sosfilt(signal.butter(1, 4000.0, fs=rate_hz, output="sos"), tail)
-    energy = np.sum(tail**2)
-    tail *= np.sqrt(10 ** (-drr_db / 10) / energy) if energy > 0 else 0.0
+    if drr_band_hz is None:
+        energy, direct = np.sum(tail**2), 1.0
+    else:  # Parseval over the band's bins: the unit impulse has |X_k| = 1
+        f = np.fft.rfftfreq(n, 1.0 / rate_hz)
+        inband = (f >= drr_band_hz[0]) & (f <= drr_band_hz[1])
+        energy = float(np.sum(np.abs(np.fft.rfft(tail)[inband]) ** 2))
+        direct = float(np.count_nonzero(inband))
+    tail *= np.sqrt(direct * 10 ** (-drr_db / 10) / energy) if energy > 0 else 0.0
     tail[0] = 1.0
     return tail
 
@@ -213,6 +249,7 @@ def iter_camera_mic(
     delay_s: float = 0.0,
     reference_rms: float | None = None,
     block_frames: int = DEFAULT_BLOCK_FRAMES,
+    drr_band_hz: tuple[float, float] | None = None,
 ) -> Iterator[np.ndarray]:
     """Yield the camera mic's recording of ``source`` in ``(block_frames,)`` float32 blocks.
 
@@ -238,6 +275,9 @@ def iter_camera_mic(
         Level of the camera mic relative to the source (it is far away).
     rt60_s, drr_db
         Reverberation time (s; 0 = none) and direct-to-reverberant energy ratio (dB).
+    drr_band_hz
+        Band (Hz) within which ``drr_db`` holds (``None``: full band, the sample
+        session's historical definition); see :data:`HARD_CAMERA_ROOMS`.
     delay_s
         Extra constant acoustic delay (s), e.g. 2.9 ms per metre of extra distance.
     reference_rms
@@ -253,7 +293,8 @@ def iter_camera_mic(
     kernel = _bandpass_kernel(rate_hz, band_hz)
     centre = (kernel.shape[0] - 1) // 2
     if rt60_s > 0:
-        kernel = np.convolve(_reverb_kernel(rate_hz, rng, rt60_s, drr_db), kernel)
+        room = _reverb_kernel(rate_hz, rng, rt60_s, drr_db, drr_band_hz)
+        kernel = np.convolve(room, kernel)
     noise = _Noise(rng, rate_hz, "camera", gain * reference_rms * 10 ** (-snr_db / 20))
     shift = (start_s - delay_s) * rate_hz
     for block in _fir_stream(source, kernel, centre, shift, n_out, block_frames):

@@ -256,6 +256,35 @@ def _mocap_first_index(cut: Cut, c3d: dict[str, Any], where: str, cuts_path: Pat
     return first
 
 
+def _segment_offset(
+    sync: dict[str, Any], t0: float, duration: float, cut: Cut, where: str, path: Path
+) -> float:
+    """The sync offset of the lag-line segment holding video ``[t0, t0 + duration)``.
+
+    A take whose DAT jumps (a dropout, a pause of the deck) is synced as segments of one
+    drift, each with its own offset (the sync result's ``jumps``); a cut is taken from
+    the segment it lies in. A cut across a jump (or across the interval a jump is known
+    to lie in) is refused: its DAT audio is not one piece.
+    """
+    offset = float(sync["offset_s"])
+    for j in sync.get("jumps") or ():
+        lo = float(j["t_video_s"]) - float(j["located_within_s"])
+        hi = float(j["t_video_s"]) + float(j["located_within_s"])
+        if t0 < hi and t0 + duration > lo:
+            raise CorpusError(
+                f"cut [{cut.tc_in}, {cut.tc_out}) spans a jump of "
+                f"{float(j['size_s']) * 1e3:.1f} ms in the DAT's lag line at video "
+                f"time {float(j['t_video_s']):.4f} s "
+                f"(+-{float(j['located_within_s']):.4f} s) of take {cut.take}: its DAT "
+                "audio is not one piece",
+                path=path,
+                item=where,
+            )
+        if t0 >= hi:
+            offset = float(j["offset_s"])
+    return offset
+
+
 def _plan_item(
     cut: Cut,
     item: Item,
@@ -272,9 +301,11 @@ def _plan_item(
     mocap_first = _mocap_first_index(cut, probe["c3d"], where, cuts_path)
     n = cut.n_frames
     n_audio = audio_samples_for_frames(n, AUDIO_RATE_HZ)
-    offset_s, drift_ppm = float(sync["offset_s"]), float(sync["drift_ppm"])
+    drift_ppm = float(sync["drift_ppm"])
     ratio = 1.0 + drift_ppm * 1e-6
     t_video = dv_first * FRAME_NUM / FRAME_DEN
+    duration = n * FRAME_NUM / FRAME_DEN
+    offset_s = _segment_offset(sync, t_video, duration, cut, where, cuts_path)
     first_sample = (offset_s + ratio * t_video) * AUDIO_RATE_HZ
     last_sample = first_sample + ratio * n_audio
     tape_n = probe["dat"]["n_samples"]

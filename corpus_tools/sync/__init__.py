@@ -3,7 +3,8 @@
 Read first: :func:`estimate_sync` (its docstring has the method and references). The
 parts are private modules, one concept each: ``_params`` (parameters, result, refusal),
 ``_audio`` (sources), ``_stream`` (streaming filters), ``_gcc`` (GCC-PHAT),
-``_coarse`` (coarse tape search), ``_fit`` (robust fit, joint tape fit) and ``_driver``.
+``_coarse`` (coarse tape search), ``_fit`` (robust fit, joint tape fit), ``_jumps``
+(piecewise sync of a lag line that jumps) and ``_driver``.
 ``figure`` draws the lag line for the QC report (imports matplotlib: not imported here).
 """
 

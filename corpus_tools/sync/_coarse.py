@@ -22,7 +22,13 @@ from corpus_tools.sync._gcc import (
     _dat_segment,
     _parabolic,
 )
-from corpus_tools.sync._params import _COARSE_TOL_S, _SUBWINDOWS, SyncParams, _refuse
+from corpus_tools.sync._params import (
+    _COARSE_TOL_S,
+    _ROOM_COARSE_TOL_S,
+    _SUBWINDOWS,
+    SyncParams,
+    _refuse,
+)
 from corpus_tools.sync._stream import _Video
 
 
@@ -34,6 +40,8 @@ class _Coarse:
     psr: float  # its check's peak-to-sidelobe ratio
     drift: float  # rough drift from the segments (0 with one segment)
     drift_uncertainty: float  # bound on |drift - true drift|
+    tolerance_s: float = 5e-3  # assumed accuracy of the segments' lags
+    others: tuple[tuple[float, float], ...] = ()  # (time, lag) of segments off the line
 
 
 def _local_std(d: np.ndarray, ls: int) -> np.ndarray:
@@ -95,6 +103,7 @@ def _coarse_candidates(
             "1 s, and a tape longer than the coarse segment)",
             take,
             dat_name,
+            retry=False,
         )
     n_seg = max(1, min(params.coarse_segments, nv // ls))
     energy = np.concatenate([[0.0], np.cumsum(vd.astype(np.float64) ** 2)])
@@ -128,6 +137,7 @@ class _Check:
     lag_s: float  # refined lag t_dat - t_video at the reference time
     drift: float  # drift of the best hypothesis
     psr: float  # peak-to-sidelobe ratio of the drift-scanned coherent sum
+    arrival: float = math.inf  # first arrival over the later lags (reverberant check)
 
 
 def _pick_windows(
@@ -263,10 +273,55 @@ def _check_candidate(
         best_d[better] = d
     i = int(np.argmax(best))
     excl = round(1e-3 * rate_hz)
+    if params.room_tail_s > 0:
+        j, score, arrival = _first_arrival(best, i, excl, rate_hz, params)
+        return _Check(lag_s + (j - lim) / rate_hz, float(best_d[j]), score, arrival)
     side = best.copy()
     side[max(0, i - excl) : i + excl + 1] = -np.inf
     psr = float(best[i] / side.max()) if np.isfinite(side).any() and side.max() > 0 else 0.0
     return _Check(lag_s + (i - lim) / rate_hz, float(best_d[i]), psr)
+
+
+_ROOM_GAP_S = 2e-3  # the direct sound stands clear of what follows it this soon
+
+
+def _first_arrival(
+    best: np.ndarray, i: int, excl: int, rate_hz: int, params: SyncParams
+) -> tuple[int, float, float]:
+    """The direct sound in a reverberant coherent sum: ``(index, score, arrival)``.
+
+    The camera hears the room's reflections after the direct sound, so they lie at
+    *smaller* lags ``t_dat - t_video`` than it, up to ``room_tail_s`` behind; at larger
+    lags there is only noise. Among the local maxima from the highest peak ``i`` up to
+    ``room_tail_s`` above it that reach a quarter of it, the direct sound is the
+    latest-lag one that stands ``min_arrival_ratio`` times above everything at still
+    larger lags and over the 1-2 ms behind it (``arrival``; 0 when fewer than 5 ms of
+    later lags were searched): a direct sound is followed by a short gap before the
+    first reflection (a camera a few metres away: 2 ms or more), the onset of a dense
+    tail is not. When none does, the direct sound may be hidden in the noise and a
+    reflection taken for it: the best ratio is returned, and the check fails.
+    ``score`` is the highest peak over the sum's median; a wrong place on the tape
+    gives a noise-like sum, whose highest peak is about 4-6 times its median.
+    """
+    score = float(best[i] / max(float(np.median(best)), 1e-30))
+    tail = round(params.room_tail_s * rate_hz)
+    seg = best[i : min(best.shape[0], i + tail + 1)]
+    inner = (seg[1:-1] >= seg[:-2]) & (seg[1:-1] >= seg[2:]) & (seg[1:-1] >= 0.25 * seg[0])
+    peaks = [i + int(k) + 1 for k in np.flatnonzero(inner)[::-1]] + [i]
+    need = round(5e-3 * rate_hz)
+    got = (i, 0.0)
+    gap = round(_ROOM_GAP_S * rate_hz)
+    for j in peaks:
+        later = best[j + excl + 1 :]
+        if later.shape[0] < need or not later.max() > 0 or j - gap < 0:
+            continue
+        behind = best[j - gap : max(j - excl, j - gap + 1)]
+        arrival = float(best[j] / max(later.max(), behind.max()))
+        if arrival >= params.min_arrival_ratio:
+            return j, score, arrival
+        if arrival > got[1]:
+            got = (j, arrival)
+    return got[0], score, got[1]
 
 
 def _coarse(
@@ -286,7 +341,8 @@ def _coarse(
     for s0, lags in _coarse_candidates(video.envelope, dd, params, take, dat_name):
         t_c = (s0 + ls / 2) / rc
         span = (s0 / rc, (s0 + ls) / rc)
-        keys = _pick_windows(video, rate_hz, span, params.verify_windows, n_win)
+        n_check = params.verify_windows * (2 if params.room_tail_s > 0 else 1)
+        keys = _pick_windows(video, rate_hz, span, n_check, n_win)
         subs = _sub_windows(video, rate_hz, params, keys, t_c) if lags else None
         found = [_check_candidate(video, dat, rate_hz, params, subs, g) for g in lags]
         if not found:
@@ -301,22 +357,45 @@ def _coarse(
     lags_a = np.array([c.lag_s for c in checks])
     score_a = np.array([c.psr for c in checks])
     ratio_a = np.array(ratio)
-    ok = (score_a >= params.min_verify_psr) & (ratio_a >= params.min_coarse_psr)
+    arrival_a = np.array([c.arrival for c in checks])
+    room = params.room_tail_s > 0
+    need = params.min_room_score if room else params.min_verify_psr
+    ok = (score_a >= need) & (ratio_a >= params.min_coarse_psr)
+    if room:
+        ok &= arrival_a >= params.min_arrival_ratio
     if not ok.any():
         i = int(np.argmax(score_a)) if score_a.size else -1
         got = f"{score_a[i]:.2f} ({ratio_a[i]:.2f}x the runner-up)" if i >= 0 else "none"
+        if room:
+            arr = f"{arrival_a[i]:.2f}" if i >= 0 else "none"
+            raise _refuse(
+                "no clear match on the tape, dry or reverberant: the best position's "
+                f"peak-to-noise ratio is {got}, need {need} and "
+                f"{params.min_coarse_psr}x, and its first arrival stands {arr}x above "
+                f"the later lags, need {params.min_arrival_ratio}x (the tape does not "
+                "hold the take, or the camera audio is too reverberant or noisy)",
+                take,
+                dat_name,
+            )
+        why = "" if params.room_retry_s > 0 else "; the tape does not seem to contain it"
         raise _refuse(
             "no clear match anywhere on the tape: the best position's waveform "
             f"peak-to-sidelobe ratio is {got}, need {params.min_verify_psr} and "
-            f"{params.min_coarse_psr}x; the tape does not seem to contain this take",
+            f"{params.min_coarse_psr}x{why}",
             take,
             dat_name,
         )
     best = int(np.argmax(np.where(ok, score_a, -np.inf)))
     maxd = params.max_drift_ppm * 1e-6
-    tol = maxd * np.abs(t_a - t_a[best]) + _COARSE_TOL_S
+    tol_s = _ROOM_COARSE_TOL_S if room else _COARSE_TOL_S
+    tol = maxd * np.abs(t_a - t_a[best]) + tol_s
     agree = np.abs(lags_a - lags_a[best]) <= tol
-    if np.any(ok & ~agree):
+    off = ok & ~agree
+    near = np.abs(lags_a - lags_a[best]) <= tol + params.max_jump_s
+    others = tuple((float(t), float(g)) for t, g in zip(t_a[off], lags_a[off], strict=True))
+    if np.any(off) and params.max_jump_s > 0 and np.all(near[off]):
+        ok &= agree  # a jump in the lag line? the piecewise stage must explain it
+    elif np.any(off):
         raise _refuse(
             "ambiguous match: parts of the take at "
             + ", ".join(f"{t:.1f} s" for t in t_a[ok])
@@ -330,9 +409,9 @@ def _coarse(
     span = float(t_ok.max() - t_ok.min()) if t_ok.shape[0] > 1 else 0.0
     if span >= 10.0:
         drift = float(np.clip(np.polyfit(t_ok, lag_ok, 1)[0], -maxd, maxd))
-        unc = min(maxd, 2 * _COARSE_TOL_S / span)
+        unc = min(maxd, 2 * tol_s / span)
     else:  # one place: the drift hypothesis that summed best, to a grid step or so
         drift = checks[best].drift
         unc = min(maxd, 20e-6)
     best_ok = int(np.flatnonzero(ok).tolist().index(best))
-    return _Coarse(t_ok, lag_ok, best_ok, float(score_a[best]), drift, unc)
+    return _Coarse(t_ok, lag_ok, best_ok, float(score_a[best]), drift, unc, tol_s, others)

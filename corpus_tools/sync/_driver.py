@@ -8,16 +8,17 @@ from __future__ import annotations
 
 import os
 from collections.abc import Iterable
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
 from corpus_tools.sync._audio import ArrayAudio, AudioSource, WavAudio
-from corpus_tools.sync._coarse import _coarse
-from corpus_tools.sync._fit import _check_fit, _robust_fit
-from corpus_tools.sync._gcc import _measure_windows
+from corpus_tools.sync._coarse import _Coarse, _coarse
+from corpus_tools.sync._fit import _check_fit, _Fit, _robust_fit
+from corpus_tools.sync._gcc import _measure_windows, _WindowLag
+from corpus_tools.sync._jumps import _joint_fit, _locate_jump, _Piece, _pieces
 from corpus_tools.sync._params import (
-    _COARSE_TOL_S,
     _PASS1_WINDOWS,
     SyncParams,
     SyncRefusedError,
@@ -25,7 +26,7 @@ from corpus_tools.sync._params import (
     _Model,
     _refuse,
 )
-from corpus_tools.sync._stream import _read_video, _source_envelope
+from corpus_tools.sync._stream import _read_video, _source_envelope, _Video
 
 
 def estimate_sync(
@@ -78,6 +79,27 @@ def estimate_sync(
     4. **Refusal.** Too few confident windows, too few of them on one line, a residual
        RMS above ``max_residual_ms``, an implausible drift, or a take that runs off the
        tape raise :class:`SyncRefusedError` naming the take and the tape.
+    5. **Reverberant camera audio.** A far on-camera mic hears the room: at a
+       direct-to-reverberant ratio of -10 dB or less, single reflections of the
+       room's tail correlate as strongly as the direct sound, so the highest peak is
+       not the lag and the dry checks find "no clear match". When the dry sync is
+       refused for that (or for want of confident windows), it is run again with
+       ``room_tail_s = room_retry_s``: the coarse check sums twice as many windows and
+       takes the *first arrival* (the latest-lag peak that stands ``min_arrival_ratio``
+       above the noise at larger lags and the 1-2 ms behind it; reflections arrive
+       later, at smaller lags ``t_dat - t_video``), the position on the tape must
+       beat the runner-up by ``min_coarse_psr``, the window searches are +-1 ms around
+       that line, and a window's sidelobes exclude the room's tail behind its peak.
+       If both refuse, the message gives both measured causes.
+    6. **Jumps.** A DAT dropout or a pause of the deck makes the lag line jump. The
+       windows the fit left out are measured again within +-``max_jump_s``; confident
+       ones on another line of the same drift (at least ``min_windows``, not
+       interleaved with the fitted line) make another segment. All segments are then
+       measured around their own lines and fitted with one drift and an offset each;
+       each jump is located between the segments (to a sample when the tape holds
+       its gap as digital silence) and reported in ``SyncResult.jumps``. Coarse
+       segments of the take that lie off the main line must be explained by a found
+       segment, else the match is refused as ambiguous.
 
     Parameters
     ----------
@@ -167,8 +189,161 @@ def estimate_sync(
             dat_name,
         )
     dd = _source_envelope(source, rate_hz, params)
+    try:
+        return _sync(video, dd, source, rate_hz, params, take, dat_name)
+    except SyncRefusedError as dry:
+        if params.room_tail_s > 0 or params.room_retry_s <= 0 or not dry.retry:
+            raise
+        room = replace(params, room_tail_s=params.room_retry_s)
+        try:
+            return _sync(video, dd, source, rate_hz, room, take, dat_name)
+        except SyncRefusedError as wet:
+            if wet.message == dry.message:
+                raise
+            raise _refuse(
+                f"dry: {dry.message}; reverberant (first arrival, "
+                f"{room.room_tail_s * 1e3:g} ms tail): {wet.message}",
+                take,
+                dat_name,
+            ) from None
+
+
+def _piecewise(
+    video: _Video,
+    source: AudioSource,
+    rate_hz: int,
+    params: SyncParams,
+    coarse: _Coarse,
+    fit: _Fit,
+    wl: list[_WindowLag],
+    keys: list[int],
+    pieces: list[_Piece],
+    polarity: int,
+    overlap: float,
+    start: _Model,
+    take: str,
+    dat_name: str,
+) -> SyncResult:
+    """The take as segments of one drift, each with its own offset (see ``_jumps``)."""
+    h2 = max(1e-3, 6.0 * fit.rms)
+    wl = list(wl)
+    piece_of = np.full(len(keys), -1)
+    for p_i, p in enumerate(pieces):
+        ks = list(range(p.first, p.last + 1))
+        line = _Model(p.offset, fit.model.drift)
+        got = _measure_windows(
+            video, source, rate_hz, line, [keys[i] for i in ks], [h2] * len(ks),
+            params, polarity,
+        )  # fmt: skip
+        for i, w in zip(ks, got, strict=True):
+            wl[i] = w
+            piece_of[i] = p_i
+    offsets, drift, used, off_se, drift_se, rms = _joint_fit(
+        wl, piece_of, len(pieces), params, overlap
+    )
+    for p_i, p in enumerate(pieces):
+        n_p = int(np.sum(used & (piece_of == p_i)))
+        if n_p < params.min_windows:
+            raise _refuse(
+                f"the lag line jumps, but its segment from "
+                f"{wl[p.first].t_s:.1f} s to {wl[p.last].t_s:.1f} s has only {n_p} "
+                f"confident windows on one line, need {params.min_windows}",
+                take,
+                dat_name,
+            )
+    if rms * 1e3 > params.max_residual_ms:
+        raise _refuse(
+            f"poor piecewise fit: residual RMS {rms * 1e3:.3f} ms over "
+            f"{int(used.sum())} windows exceeds {params.max_residual_ms} ms",
+            take,
+            dat_name,
+        )
+    lines = [_Model(float(o), drift) for o in offsets]
+    _check_explained(coarse, lines, take, dat_name)
+    ratio = 1.0 + drift
+    half = params.window_s / 2
+    jumps = []
+    for p_i in range(len(pieces) - 1):
+        a, b = pieces[p_i], pieces[p_i + 1]
+        # sound in the last window of ``a`` follows ``a``: the jump is after its start
+        lo, hi = wl[a.last].t_s - half, wl[b.first].t_s + half
+        t_j, within = _locate_jump(
+            source, rate_hz, params, lines[p_i], lines[p_i + 1], lo, hi
+        )
+        jumps.append(
+            {
+                "t_video_s": t_j,
+                "located_within_s": within,
+                "size_s": float(offsets[p_i + 1] - offsets[p_i]),
+                "offset_s": float(offsets[p_i + 1]) + ratio * params.acoustic_delay_s,
+                "offset_se_s": float(off_se[p_i + 1]),
+            }
+        )
+    duration = video.n_samples / rate_hz
+    dat_duration = source.n_frames / rate_hz
+    before = -lines[0].offset
+    after = float(lines[-1].dat_time(duration)) - dat_duration
+    if max(before, after) > params.max_outside_s:
+        raise _refuse(
+            f"the take runs off the tape ({before:.3f} s before its start or "
+            f"{after:.3f} s after its end): the tape does not contain the whole take",
+            take,
+            dat_name,
+            retry=False,
+        )
+    psr = np.array([w.psr for w in wl])
+    return SyncResult(
+        take=take,
+        dat=dat_name,
+        offset_s=lines[0].offset + ratio * params.acoustic_delay_s,
+        drift_ppm=drift * 1e6,
+        offset_se_s=float(off_se[0]),
+        drift_se_ppm=float(drift_se) * 1e6,
+        residual_rms_ms=rms * 1e3,
+        windows_used=int(used.sum()),
+        windows_rejected=len(wl) - int(used.sum()),
+        confidence=float(np.median(psr[used])),
+        coarse_psr=coarse.psr,
+        coarse_lag_s=float(start.offset),
+        window_times_s=tuple(float(w.t_s) for w in wl),
+        window_lags_s=tuple(float(w.lag_s) for w in wl),
+        window_psr=tuple(float(p) for p in psr),
+        window_used=tuple(bool(u) for u in used),
+        video_duration_s=duration,
+        dat_duration_s=dat_duration,
+        acoustic_delay_s=params.acoustic_delay_s,
+        polarity=polarity,
+        jumps=tuple(jumps),
+    )
+
+
+def _check_explained(
+    coarse: _Coarse, lines: list[_Model], take: str, dat_name: str
+) -> None:
+    """Refuse when a coarse segment off the main line lies on none of ``lines``."""
+    for t, lag in coarse.others:
+        if not any(abs(m.offset + m.drift * t - lag) <= coarse.tolerance_s for m in lines):
+            raise _refuse(
+                f"ambiguous match: the part of the take at {t:.1f} s lies at DAT lag "
+                f"{lag:.4f} s, off the fitted clock line by "
+                f"{(lag - lines[0].offset - lines[0].drift * t) * 1e3:.1f} ms, and on no "
+                "other segment of it",
+                take,
+                dat_name,
+            )
+
+
+def _sync(
+    video: _Video,
+    dd: np.ndarray,
+    source: AudioSource,
+    rate_hz: int,
+    params: SyncParams,
+    take: str,
+    dat_name: str,
+) -> SyncResult:
+    """:func:`estimate_sync` on a read take and the tape's envelope ``dd``."""
     coarse = _coarse(video, dd, source, rate_hz, params, take, dat_name)
-    del dd
 
     # Pass 1: around the coarse line, wide enough for the coarse uncertainty.
     i_best = coarse.best
@@ -180,7 +355,7 @@ def estimate_sync(
     t_centres = [(k * video.hop + (n_win - 1) / 2) / rate_hz for k in keys]
     overlap = params.window_s / (params.hop_s * video.step)
     h1 = [
-        min(0.25, 2 * _COARSE_TOL_S + coarse.drift_uncertainty * abs(t - t_ref))
+        min(0.25, 2 * coarse.tolerance_s + coarse.drift_uncertainty * abs(t - t_ref))
         for t in t_centres
     ]
     # The wide pass only has to bring the line within a millisecond or so of the truth:
@@ -227,7 +402,14 @@ def estimate_sync(
         _robust_fit(wl, params, fit.model, overlap), len(wl), params, take, dat_name
     )
 
+    pieces = _pieces(video, source, rate_hz, fit, wl, keys, params, polarity)
+    if pieces:
+        return _piecewise(
+            video, source, rate_hz, params, coarse, fit, wl, keys, pieces, polarity,
+            overlap, start, take, dat_name,
+        )  # fmt: skip
     model = fit.model
+    _check_explained(coarse, [model], take, dat_name)
     duration = video.n_samples / rate_hz
     dat_duration = source.n_frames / rate_hz
     before = -model.offset
@@ -243,6 +425,7 @@ def estimate_sync(
             f"tape {dat_duration:.1f} s): the tape does not contain the whole take",
             take,
             dat_name,
+            retry=False,
         )
     used = fit.used
     psr = np.array([w.psr for w in wl])

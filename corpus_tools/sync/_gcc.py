@@ -201,6 +201,7 @@ def _measure_windows(
     guard = 0.01
     ratio = 1.0 + model.drift
     excl = max(1, round(1e-3 * rate_hz))
+    tail = round(params.room_tail_s * rate_hz / ratio)  # the room's, behind the peak
     out = []
     for key, h in zip(keys, half_width, strict=True):
         v = video.windows[key].astype(np.float64)
@@ -237,7 +238,7 @@ def _measure_windows(
         sign = 1 if c[i] > 0 else -1
         c = sign * c
         side = np.abs(c)
-        side[max(0, i - excl) : i + excl + 1] = 0.0
+        side[max(0, i - excl - tail) : i + excl + 1] = 0.0
         psr = float(c[i] / max(side.max(), 1e-30)) if c[i] > 0 else 0.0
         if i in (a, b - 1):  # on the edge of the search range: not a real peak
             psr = min(psr, 1.0)

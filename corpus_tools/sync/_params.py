@@ -16,6 +16,7 @@ from corpus_tools.errors import CorpusError
 
 BLOCK_FRAMES = 1 << 18
 _COARSE_TOL_S = 5e-3  # assumed accuracy of a checked coarse segment lag (s)
+_ROOM_COARSE_TOL_S = 0.5e-3  # the same for a first arrival (reverberant check)
 _SUBWINDOWS = 4  # sub-windows per window in the drift-scanned candidate check
 _PASS1_WINDOWS = 64  # windows (spread along the take) measured by the wide first pass
 
@@ -72,6 +73,30 @@ class SyncParams:
         Camera-mic delay behind the DAT mics (s), see the module docstring for its sign.
     dat_channel
         DAT channel used (0 = overhead cardioid); ``None`` averages all channels.
+    room_tail_s
+        0: the camera audio is taken as dry enough that the direct sound is the highest
+        correlation peak. > 0: the camera may hear a reverberant tail this long (s)
+        behind the direct sound (a far on-camera mic): the direct sound is found as the
+        first arrival, the latest-lag peak that stands out of the noise, and peaks of
+        the tail behind it are the room's, not sidelobes (see :func:`estimate_sync`).
+    room_retry_s
+        When a dry sync (``room_tail_s`` 0) is refused for want of a clear match or
+        of confident windows, it is tried again with ``room_tail_s = room_retry_s``
+        (0: never).
+    min_room_score
+        Least peak-to-noise ratio (the coherent sum's peak over its median) of the
+        reverberant coarse check for a position on the tape to count (a sanity bound:
+        noise alone gives 4-6; the runner-up ratio and the first arrival decide). The
+        reverberant check sums twice ``verify_windows`` windows.
+    min_arrival_ratio
+        Least ratio of the first arrival to the highest peak at later lags (before the
+        direct sound: only noise) and 1-2 ms behind it, in the reverberant coarse check.
+        On generated rooms a reflection taken for a hidden direct sound (DRR -26 dB)
+        stood 2.2x above them, a direct sound at -14 dB 3.2x or more.
+    max_jump_s
+        Largest jump (s) of the lag line searched for (a DAT dropout or a pause of the
+        deck): windows off the fitted line are measured again within +-``max_jump_s``
+        and those on another line of the same drift make another segment (0: none).
     """
 
     window_s: float = 2.0
@@ -97,6 +122,11 @@ class SyncParams:
     max_outside_s: float = 0.0
     acoustic_delay_s: float = 0.0
     dat_channel: int | None = 0
+    room_tail_s: float = 0.0
+    room_retry_s: float = 0.08
+    min_room_score: float = 3.0
+    min_arrival_ratio: float = 2.5
+    max_jump_s: float = 0.5
 
     def __post_init__(self) -> None:
         if not (self.window_s > 0 and self.hop_s > 0):
@@ -145,6 +175,13 @@ class SyncResult:
         The acoustic delay that was applied to ``offset_s``.
     polarity
         +1, or -1 when one recorder's polarity is inverted.
+    jumps
+        Where the lag line jumps (a DAT dropout, a pause of the deck), in time order:
+        per jump ``t_video_s`` (video time of the jump), ``located_within_s`` (half-width
+        of the interval it is known to lie in: one sample when the tape holds the gap's
+        digital silence), ``size_s`` (change of the offset), ``offset_s`` and
+        ``offset_se_s`` (the offset from the jump on, same drift). ``offset_s`` above is
+        the first segment's. Empty (and left out of the JSON) for a continuous take.
     """
 
     take: str
@@ -167,10 +204,19 @@ class SyncResult:
     dat_duration_s: float
     acoustic_delay_s: float = 0.0
     polarity: int = 1
+    jumps: tuple[dict[str, float], ...] = ()
+
+    def offset_at_s(self, t_video_s: float) -> float:
+        """The offset (s) of the segment that holds video time ``t_video_s``."""
+        offset = self.offset_s
+        for j in self.jumps:
+            if t_video_s >= j["t_video_s"]:
+                offset = j["offset_s"]
+        return offset
 
     def dat_time_s(self, t_video_s: float) -> float:
         """DAT time (s) of video time ``t_video_s`` (s from the take's first frame)."""
-        return self.offset_s + (1.0 + self.drift_ppm * 1e-6) * t_video_s
+        return self.offset_at_s(t_video_s) + (1.0 + self.drift_ppm * 1e-6) * t_video_s
 
     def to_json_dict(self) -> dict[str, object]:
         """A JSON-ready dict: tuples as lists, non-finite floats (unmeasured) as None."""
@@ -181,6 +227,8 @@ class SyncResult:
             return v
 
         d = asdict(self)
+        if not d["jumps"]:
+            del d["jumps"]  # a take without jumps: the historical layout
         for k, v in d.items():
             d[k] = [clean(x) for x in v] if isinstance(v, tuple) else clean(v)
         return d
@@ -188,6 +236,8 @@ class SyncResult:
 
 class SyncRefusedError(CorpusError):
     """The data cannot support a fit: the message says why and names take and tape."""
+
+    retry: bool = True  # whether a reverberant retry might succeed
 
 
 @dataclass(frozen=True)
@@ -199,5 +249,8 @@ class _Model:
         return self.offset + (1.0 + self.drift) * t
 
 
-def _refuse(msg: str, take: str, dat_name: str) -> SyncRefusedError:
-    return SyncRefusedError(msg, item=f"take {take!r} against DAT tape {dat_name!r}")
+def _refuse(msg: str, take: str, dat_name: str, *, retry: bool = True) -> SyncRefusedError:
+    """The refusal; ``retry`` False when a reverberant retry cannot change the cause."""
+    err = SyncRefusedError(msg, item=f"take {take!r} against DAT tape {dat_name!r}")
+    err.retry = retry
+    return err

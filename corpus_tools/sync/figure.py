@@ -24,14 +24,17 @@ def save_sync_figure(result: SyncResult, path: str | os.PathLike[str]) -> None:
     Top: measured lag ``t_dat - t_video`` minus the measured offset (ms) against video
     time (s), used windows coloured by peak-to-sidelobe ratio, rejected ones as grey
     crosses (pinned to the panel's edge when far off), and the fitted line. Bottom:
-    residuals of the used windows (ms) with the +-RMS band.
+    residuals of the used windows (ms) with the +-RMS band. Jumps of the lag line are
+    dashed vertical lines with their size; the lags after a jump are drawn against the
+    offset of their own segment.
     """
     t = np.asarray(result.window_times_s, dtype=float)
     lag = np.asarray(result.window_lags_s, dtype=float)
     used = np.asarray(result.window_used, dtype=bool)
     psr = np.asarray(result.window_psr, dtype=float)
     drift = result.drift_ppm * 1e-6
-    offset_measured = result.offset_s - (1.0 + drift) * result.acoustic_delay_s
+    delay = (1.0 + drift) * result.acoustic_delay_s
+    offset_measured = np.array([result.offset_at_s(float(x)) - delay for x in t])
     rel_ms = (lag - offset_measured) * 1e3
     fit_ms = drift * t * 1e3
     resid_ms = rel_ms - fit_ms
@@ -63,6 +66,16 @@ def save_sync_figure(result: SyncResult, path: str | os.PathLike[str]) -> None:
     )
     if used.any():
         fig.colorbar(sc, ax=top, label="peak-to-sidelobe ratio")
+    for j in result.jumps:  # each segment's lags are drawn against its own offset
+        for ax in (top, bottom):
+            ax.axvline(j["t_video_s"], color="C1", lw=1.0, ls="--")
+        top.annotate(
+            f"jump {j['size_s'] * 1e3:+.2f} ms at {j['t_video_s']:.3f} s",
+            (j["t_video_s"], hi),
+            fontsize="small",
+            color="C1",
+            va="top",
+        )
     top.set_ylim(lo, hi)
     top.set_ylabel("lag - offset (ms)")
     top.legend(loc="best", fontsize="small")

@@ -401,6 +401,48 @@ def test_sync_against_another_tape_is_refused(tables, inventory, inputs, tmp_pat
         _plan(tables, inventory, probes, [bad, syncs[1]])
 
 
+def test_a_jump_in_the_lag_line_cuts_each_item_from_its_segment(
+    tables, inventory, inputs, tmp_path
+):
+    """A sync with a 50 ms jump (a DAT dropout) between a take's first two items: the
+    first is cut as before, the second 50 ms later on the tape; a jump inside the first
+    item refuses it by name, with the jump's time."""
+    probes, syncs = inputs
+    plan = _plan(tables, inventory, probes, syncs)
+    take, items = plan.takes[0]
+    a, b = items[0], items[1]
+    frame = 1001 / 30000
+    t_a_end = (a.dv_first_frame + a.n_video_frames) * frame
+    t_b = b.dv_first_frame * frame
+    k = next(
+        i for i, s in enumerate(syncs) if json.loads(s.read_text())["take"] == take.take
+    )
+    doc = json.loads(syncs[k].read_text())
+    jump = {
+        "located_within_s": 1 / 48000,
+        "size_s": 0.05,
+        "offset_s": doc["offset_s"] + 0.05,
+    }
+    doc["jumps"] = [dict(jump, t_video_s=(t_a_end + t_b) / 2)]
+    between = tmp_path / "between.sync.json"
+    between.write_text(json.dumps(doc))
+    moved = [between if i == k else s for i, s in enumerate(syncs)]
+    _, items2 = _plan(tables, inventory, probes, moved).takes[0]
+    assert items2[0].dat_first_sample == a.dat_first_sample
+    assert abs(items2[1].dat_first_sample - (b.dat_first_sample + 0.05 * 48000)) < 1e-6
+    doc["jumps"] = [dict(jump, t_video_s=a.dv_first_frame * frame + 0.1)]
+    inside = tmp_path / "inside.sync.json"
+    inside.write_text(json.dumps(doc))
+    err = _refused(
+        tables,
+        inventory,
+        (probes, [inside if i == k else s for i, s in enumerate(syncs)]),
+        r"cut \[\S+, \S+\) spans a jump of 50\.0 ms in the DAT's lag line at video "
+        rf"time {a.dv_first_frame * frame + 0.1:.4f} s",
+    )
+    assert err.item.endswith(f"item {a.item_id}")
+
+
 def test_timecode_label_round_trip_of_cuts(sample_session):
     cuts = read_cuts(sample_session / PATTERN / "cuts.tsv")
     frames = np.array([(c.tc_in_frame, c.tc_out_frame) for c in cuts])

@@ -108,6 +108,87 @@ def test_accuracy_on_short_takes(session, take_start_s, duration_s, snr_db, rt60
     assert len(r.window_times_s) == len(r.window_lags_s) == len(r.window_used)
 
 
+REVERB_BOUND_S = 0.1e-3  # issue 15: start and end error down to DRR -14 dB
+
+
+@pytest.mark.parametrize(
+    ("room", "take_start_s"), [("far", 40.01234), ("far_live", 91.5), ("near", 120.25)]
+)
+def test_reverberant_short_takes_down_to_minus_14_db(session, room, take_start_s):
+    """8 s takes through the generator's hard camera rooms (DRR -8/-14 dB in the
+    telephone band, RT60 0.2-0.5 s, band-limited, 15-20 dB SNR): the dry check finds no
+    clear match, the reverberant one (first arrival) does; both ends within 0.1 ms."""
+    source, dat, truth = session
+    cam = camera_take(source, take_start_s, 8.0, 3, **acoustics.HARD_CAMERA_ROOMS[room])
+    r = estimate_sync(cam, dat, RATE)
+    e0, e1, ed = errors(r, take_start_s, duration_s=8.0, **truth)
+    assert max(abs(e0), abs(e1)) <= REVERB_BOUND_S, (e0, e1)
+    assert abs(ed) <= 3 * r.drift_se_ppm
+
+
+def test_reverberant_long_take_gets_the_drift(session):
+    """A 60 s take in the live far room (-14 dB, RT60 0.5 s): ends within 0.1 ms, the
+    drift within 0.5 ppm."""
+    source, dat, truth = session
+    cam = camera_take(source, 50.5, 60.0, 4, **acoustics.HARD_CAMERA_ROOMS["far_live"])
+    r = estimate_sync(cam, dat, RATE)
+    e0, e1, ed = errors(r, 50.5, duration_s=60.0, **truth)
+    assert max(abs(e0), abs(e1)) <= REVERB_BOUND_S, (e0, e1)
+    assert abs(ed) <= 0.5
+
+
+def test_too_reverberant_take_is_refused_with_the_measured_cause(session):
+    """DRR -26 dB: the direct sound is lost in the room; refused, naming what was
+    measured (the dry check's ratios, then the first arrival's or the windows'), and
+    not claiming the tape lacks the take."""
+    source, dat, _ = session
+    cam = camera_take(source, 40.01234, 8.0, 3, **acoustics.HARD_CAMERA_ROOMS["too_far"])
+    with pytest.raises(SyncRefusedError) as err:
+        estimate_sync(cam, dat, RATE, take="t9", dat_name="tape")
+    msg = str(err.value)
+    assert "dry: no clear match" in msg and "peak-to-sidelobe ratio is" in msg
+    assert "reverberant (first arrival" in msg
+    assert "first arrival stands" in msg or "give a confident lag" in msg
+    assert "does not seem to contain" not in msg
+
+
+@pytest.mark.parametrize(("t_jump", "size_s"), [(17.3, 0.05), (23.71, -0.3)])
+def test_dat_dropout_or_pause_is_synced_as_segments(session, tmp_path, t_jump, size_s):
+    """50 ms of digital silence inserted into the tape (a dropout), or 0.3 s of it
+    missing (the deck paused): two segments of one drift; on both sides of the jump the
+    DAT time within 0.1 ms of the truth; the dropout located within 1 ms, the pause
+    inside the interval the result gives; the QC figure draws it."""
+    source, dat, truth = session
+    t0, dur = 30.0, 40.0
+    off0 = acoustics.dat_offset_s(t0, **truth)
+    ratio = 1 + truth["drift_ppm"] * 1e-6
+    g0 = round((off0 + ratio * t_jump) * RATE)
+    if size_s > 0:
+        gap = np.zeros((round(size_s * RATE), 2), np.float32)
+        dat2 = np.concatenate([dat[:g0], gap, dat[g0:]])
+    else:
+        dat2 = np.concatenate([dat[:g0], dat[g0 + round(-size_s * RATE) :]])
+    t_true = (g0 / RATE - off0) / ratio
+    r = estimate_sync(camera_take(source, t0, dur, 6, snr_db=20.0), dat2, RATE)
+    assert len(r.jumps) == 1
+    j = r.jumps[0]
+    assert abs(j["size_s"] - size_s) <= 0.1e-3
+    if size_s > 0:
+        assert abs(j["t_video_s"] - t_true) <= 1e-3
+    else:
+        assert abs(j["t_video_s"] - t_true) <= j["located_within_s"]
+    lo, hi = j["t_video_s"] - j["located_within_s"], j["t_video_s"] + j["located_within_s"]
+    for t in (0.0, lo - 0.5):
+        assert abs(r.dat_time_s(t) - (off0 + ratio * t)) <= REVERB_BOUND_S
+    for t in (hi + 0.5, dur):
+        assert abs(r.dat_time_s(t) - (off0 + size_s + ratio * t)) <= REVERB_BOUND_S
+    assert "jumps" in r.to_json_dict()
+    from corpus_tools.sync.figure import save_sync_figure
+
+    save_sync_figure(r, tmp_path / "jump.png")
+    assert (tmp_path / "jump.png").stat().st_size > 1000
+
+
 def test_streamed_blocks_and_wav_give_the_same_answer(session, tmp_path):
     source, dat, truth = session
     cam = camera_take(source, 30.25, 30.0, 3, snr_db=15.0)
@@ -163,7 +244,7 @@ def test_refuses_a_tape_that_does_not_contain_the_take(session):
         estimate_sync(cam, other_dat, RATE, take="F01-full-t03", dat_name="tape2")
     msg = str(err.value)
     assert "'F01-full-t03'" in msg and "'tape2'" in msg
-    assert "does not seem to contain" in msg or "confident" in msg
+    assert "no clear match" in msg or "confident" in msg
 
 
 def test_refuses_pure_noise(session):
