@@ -38,7 +38,14 @@ sync:
 normalize:
   method: rigid
   max_gap_s: 0.1
+  # conditioning bound on the centred head references, mm (normalize and reference)
   min_singular_mm: 5.0
+  # Gaussian sigma of the head-pose smoothing, s (0 = raw per-frame fits)
+  pose_smooth_s: 0.02
+  # fewest visible references per frame (null: 3 rigid, 4 affine)
+  min_refs: null
+  # frames whose reference fit (RMS, mm) is worse are invalid (null: no bound)
+  max_rms_mm: null
 
 facemap:
   max_error_mm: 0.1

@@ -21,13 +21,30 @@ def repo_root() -> Path:
     return REPO
 
 
+IN_CI = os.environ.get("CI", "").lower() in ("true", "1", "yes")
+"""CI services set CI=true; there ``../shared`` is always present, so tests that need it
+fail instead of skipping when it is not."""
+
+
+def skip_or_fail(message: str) -> None:
+    """Skip a test whose data is missing, or fail it in CI (where it must be there)."""
+    if IN_CI:
+        pytest.fail(f"{message} (CI must have it)")
+    pytest.skip(message)
+
+
 @pytest.fixture(scope="session")
 def shared_testdata() -> Path:
-    """``../shared/testdata`` beside the repo (or $CORPUS_TESTDATA); skip if absent."""
+    """``../shared/testdata`` beside the repo (or $CORPUS_TESTDATA).
+
+    Absent on a developer's clone: the tests that need it are skipped. In CI (``CI`` set
+    to true, as CI services do) it is always there, so its absence is a failure, never a
+    silent skip.
+    """
     env = os.environ.get("CORPUS_TESTDATA")
     path = Path(env) if env else REPO.parent / "shared" / "testdata"
     if not path.is_dir():
-        pytest.skip(f"shared test data not found at {path}")
+        skip_or_fail(f"shared test data not found at {path}")
     return path
 
 

@@ -15,6 +15,7 @@ import ezc3d
 import numpy as np
 import pytest
 
+from conftest import skip_or_fail
 from corpus_tools.errors import CorpusError
 from corpus_tools.io import c3d as c3d_module
 from corpus_tools.io.c3d import (
@@ -51,7 +52,18 @@ def _vendor_dir() -> Path | None:
 
 
 VENDOR = _vendor_dir()
-needs_vendor = pytest.mark.skipif(VENDOR is None, reason="c3d-vendors test data not found")
+
+
+@pytest.fixture
+def _vendor_data() -> None:
+    """Skip without the vendor files, but fail in CI, where ../shared is always there."""
+    if VENDOR is None:
+        skip_or_fail(
+            "c3d-vendors test data not found (../shared/testdata or $CORPUS_TESTDATA)"
+        )
+
+
+needs_vendor = pytest.mark.usefixtures("_vendor_data")
 
 
 def _trial_arrays(n_frames: int = 400, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:

@@ -89,7 +89,7 @@ def _plan_items(build: Path, pattern: str):
 
 def test_normalized_markers_and_head_pose_against_truth(build):
     raw = _truth(build)
-    face_err, rot_err = [], []
+    face_err, filled_err, rot_err = [], [], []
     for pattern in ("full", "half"):
         for item in _plan_items(build, pattern):
             take, first = item["take"], item["mocap_first_index"]
@@ -109,6 +109,11 @@ def test_normalized_markers_and_head_pose_against_truth(build):
                 ["x_true", "y_true", "z_true"]
             ].to_numpy(float)
             face_err.append(d)
+            filled = both[both.valid & both.filled & (both.region != "neck")]
+            filled_err.append(
+                filled[["x", "y", "z"]].to_numpy(float)
+                - filled[["x_true", "y_true", "z_true"]].to_numpy(float)
+            )
             pose = pq.read_table(raw / f"truth/{pattern}/{take}_pose.parquet").to_pandas()
             pose = pose[(pose.mocap_frame >= first) & (pose.mocap_frame < first + n)]
             head = pq.read_table(
@@ -127,6 +132,78 @@ def test_normalized_markers_and_head_pose_against_truth(build):
     )
     assert rms <= 0.5
     assert rot <= 0.1
+    # the gap samples filled by spline, on their own (not diluted among observed ones):
+    # a gap of at most max_gap_s = 0.1 s is bridged by a cubic Hermite through the
+    # observed ends, which speech movements (a few mm over ~0.2 s) follow to ~1 mm
+    f = np.concatenate(filled_err)
+    filled_rms = float(np.sqrt(np.mean(np.sum(f**2, axis=1))))
+    print(f"filled gap samples: RMS error {filled_rms:.3f} mm over {len(f)} samples")
+    assert len(f) >= 100, "the sample must have filled gaps to measure"
+    assert filled_rms <= 1.5
+
+
+def test_face_motion_is_the_true_marker_motion_mapped_onto_the_mesh(build):
+    """Each vertex's motion in face/<item>.parquet against the generator's true marker
+    positions (head frame) mapped the same way: minus the reference's rest positions,
+    inverse-distance weighted over the vertex's markers (the weights depend only on the
+    mesh, placement and pattern), with the samples the pipeline had no data for left
+    out on both sides. The error is then the markers' own, averaged by the weights."""
+    from corpus_tools.face.facemap import (
+        assignment_for_pattern,
+        map_motion,
+        read_rest_positions,
+    )
+    from corpus_tools.face.mesh import read_obj, read_placement
+    from corpus_tools.session.layout import read_layout
+
+    raw = _truth(build)
+    mesh = read_obj(build / "config/face/template.obj")
+    placement = read_placement(build / "config/face/template_placement.tsv")
+    layout = read_layout(build / "config/layouts/atr137.tsv")
+    errors, n_items = [], 0
+    for pattern in ("full", "half"):
+        assignment = assignment_for_pattern(mesh, placement, layout, pattern)
+        names = list(assignment.markers)
+        rest = read_rest_positions(build / f"results/SAMPLE/{pattern}/reference.json")
+        rest_mm = np.array([rest.get(n, np.full(3, np.nan)) for n in names])
+        for item in _plan_items(build, pattern):
+            take, first = item["take"], item["mocap_first_index"]
+            n = item["n_mocap_frames"]
+            truth = pq.read_table(
+                raw / f"truth/{pattern}/{take}_markers.parquet"
+            ).to_pandas()
+            truth = truth[(truth.mocap_frame >= first) & (truth.mocap_frame < first + n)]
+            true_xyz = np.stack(
+                [
+                    truth.pivot(index="mocap_frame", columns="marker", values=c)[
+                        names
+                    ].to_numpy(float)
+                    for c in ("x", "y", "z")
+                ],
+                axis=-1,
+            )
+            ours = pq.read_table(
+                build / f"results/data/SAMPLE/{pattern}/markers/{item['item_id']}.parquet"
+            ).to_pandas()
+            valid = ours.pivot(index="frame", columns="marker", values="valid")[names]
+            motion = true_xyz - rest_mm[None]
+            motion[~valid.to_numpy(bool)] = np.nan
+            expected = map_motion(assignment, motion)
+            face = pq.read_table(
+                build / f"results/data/SAMPLE/{pattern}/face/{item['item_id']}.parquet"
+            ).to_pandas()
+            got = face[["dx", "dy", "dz"]].to_numpy(float).reshape(n, -1, 3)
+            assert got.shape == expected.shape
+            known = np.isfinite(got).all(axis=-1)
+            assert np.array_equal(known, np.isfinite(expected).all(axis=-1))
+            assert known.mean() > 0.5
+            errors.append((got - expected)[known])
+            n_items += 1
+    d = np.concatenate(errors)
+    rms = float(np.sqrt(np.mean(np.sum(d**2, axis=1))))
+    print(f"face vertices: RMS error {rms:.3f} mm over {len(d)} samples, {n_items} items")
+    assert n_items >= 6
+    assert rms <= 0.5
 
 
 def test_every_utterance_has_its_files_and_lengths_agree(build):

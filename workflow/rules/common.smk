@@ -115,7 +115,7 @@ def _load_session():
             ):
                 if row["take"] in takes:
                     raise CorpusError(
-                        f"take {row['take']} is listed twice (first on line "
+                        f"take {row['take']!r} listed twice (first on line "
                         f"{takes[row['take']]['_line']})",
                         path=tables / "takes.tsv",
                         item=f"line {row['_line']}",
