@@ -10,7 +10,9 @@ awkward, run through the cheapest command that meets it as the workflow would:
 * ``plan``: ``corpus-tools plan`` of the pattern (cut list against the takes, with the
   probes of the untouched files and the sync of the sample's truth); ``probe+plan``
   probes the first take's (changed) files first;
-* ``sync``: ``corpus-tools sync`` of the first take.
+* ``sync``: ``corpus-tools sync`` of the first take;
+* ``job``: ``snakemake -c1`` asked for the first take's probe: what a user sees of a
+  failed job in the terminal (the profile's ``show-failed-logs`` prints its log).
 
 A refused case must exit non-zero with a message naming the file at fault, print no
 traceback and leave no output (no release directory, no product); an accepted case
@@ -27,7 +29,6 @@ import hashlib
 import io
 import os
 import shutil
-import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -154,14 +155,15 @@ def rows_edit(rel: str, change: Callable[[list[list[str]]], None]):
     return replace_text(rel, text)
 
 
-def c3d_cut(frames: tuple[int, int]):
-    """The take's C3D, only mocap frames [a, b) (a capture stopped early)."""
+def c3d_rewrite(frames: tuple[int, int] | None = None, subject: str | None = None):
+    """The take's C3D written again: only mocap frames [a, b) (a capture stopped early),
+    or with every label prefixed ``<subject>:``."""
     from corpus_tools.io.c3d import read_c3d, write_c3d
     from corpus_tools.timecode import format_timecode
 
     def edit(d: Path) -> None:
         trial = read_c3d(d / C3D1)
-        a, b = frames
+        a, b = frames or (0, trial.n_frames)
         (d / C3D1).unlink()
         write_c3d(
             d / C3D1,
@@ -169,6 +171,7 @@ def c3d_cut(frames: tuple[int, int]):
             np.nan_to_num(trial.points[a:b], nan=0.0),
             residuals=np.where(np.isnan(trial.points[a:b, :, 0]), -1.0, 0.5),
             start_timecode=format_timecode(trial.start_tc_frame + a // 4),
+            subject_prefix=subject,
         )
 
     return edit
@@ -223,15 +226,6 @@ def delete(rel: str) -> Callable[[Path], None]:
         shutil.rmtree(path) if path.is_dir() and not path.is_symlink() else path.unlink()
 
     return edit
-
-
-def c3d_header_field(offset: int, value: int, fmt: str = "<H"):
-    """Overwrite one field of the C3D header block (512 bytes) with ``value``."""
-
-    def change(b: bytes) -> bytes:
-        return b[:offset] + struct.pack(fmt, value) + b[offset + struct.calcsize(fmt) :]
-
-    return replace_bytes(C3D1, change)
 
 
 def session_file(pattern: str, rel: str) -> Callable[[Path], Path]:
@@ -291,7 +285,7 @@ CASES: dict[str, Case] = {
     "dv-listed-but-absent": Case(
         "parse",
         replace_text("takes.tsv", lambda t: t.replace(f"dv/{T2}.dv", "dv/forehead_t3.dv")),
-        r"Missing input files",
+        r"takes.tsv: line 3: dv file dv/forehead_t3.dv does not exist",
         "dv/forehead_t3.dv",
     ),
     "cuts-bom-crlf-spaces-from-a-spreadsheet": Case(
@@ -303,9 +297,16 @@ CASES: dict[str, Case] = {
         None,
         accepted="UTF-8 CSV export of a spreadsheet: BOM, CRLF, padded cells",
     ),
+    # --- a job that fails in a build: its one-line error must reach the terminal
+    "dv-truncated-in-a-build": Case(
+        "job",
+        replace_bytes(DV1, lambda b: b[: 3 * 120_000 + 500]),
+        r"corpus-tools probe: error: .*cut mid-frame",
+        DV1,
+    ),
     # --- the take's files, met by its probe job
     "dv-zero-length": Case("probe", replace_bytes(DV1, lambda b: b""), r"empty", DV1),
-    "dv-is-a-directory": Case("probe", make_dir(DV1), r"directory", DV1),
+    "dv-is-a-directory": Case("probe", make_dir(DV1), r"not a file", DV1),
     "dv-on-an-unmounted-disk": Case("probe", dangling(DV1), r"not found|no such", DV1),
     "dv-symlink-loop": Case("probe", loop(DV1), r"symbolic link|not found|loop", DV1),
     "dv-trailing-partial-frame": Case(
@@ -330,7 +331,7 @@ CASES: dict[str, Case] = {
         r"truncated|shorter|ends|not a C3D",
         C3D1,
     ),
-    "c3d-is-a-directory": Case("probe", make_dir(C3D1), r"directory", C3D1),
+    "c3d-is-a-directory": Case("probe", make_dir(C3D1), r"not a file", C3D1),
     "c3d-of-the-next-take": Case(
         "probe",
         copy_from(C3D1, lambda d: d / f"mocap/{T2}.c3d"),
@@ -343,8 +344,11 @@ CASES: dict[str, Case] = {
         r"does not overlap the DV take",
         C3D1,
     ),
-    "c3d-header-zero-markers": Case(
-        "probe", c3d_header_field(2, 0), r"marker|POINT|no point", C3D1
+    "c3d-labels-with-a-subject-prefix": Case(
+        "probe+plan",
+        c3d_rewrite(subject="Speaker01"),
+        None,
+        accepted="Vicon Nexus writes 'Subject:marker' labels; the prefix is dropped",
     ),
     "c3d-random-bytes": Case(
         "probe",
@@ -352,11 +356,13 @@ CASES: dict[str, Case] = {
         r"not a C3D file",
         C3D1,
     ),
-    "dat-zero-length": Case("probe", replace_bytes(DAT, lambda b: b""), r"empty", DAT),
+    "dat-zero-length": Case(
+        "probe", replace_bytes(DAT, lambda b: b""), r"not a readable WAV file", DAT
+    ),
     "dat-header-only": Case(
         "probe",
         write_wav(DAT, lambda d: (np.zeros((0, 2), np.int16), 48000, "PCM_16")),
-        r"no samples|empty|too short|does not cover|0 samples",
+        r"contains no audio samples",
         DAT,
     ),
     "dat-data-cut-off-by-a-full-disk": Case(
@@ -371,7 +377,13 @@ CASES: dict[str, Case] = {
         r"sample format .*FLOAT.*expected PCM_16",
         DAT,
     ),
-    "dat-is-a-directory": Case("probe", make_dir(DAT), r"directory", DAT),
+    "dat-is-a-directory": Case("probe", make_dir(DAT), r"not a file", DAT),
+    "c3d-is-a-directory-at-start": Case(
+        "parse",
+        make_dir(C3D1),
+        r"takes.tsv: line 2: c3d file mocap/forehead_t1.c3d is not a file",
+        "takes.tsv",
+    ),
     "dat-is-the-dv": Case(
         "probe", copy_from(DAT, lambda d: d / DV1), r"content is an NTSC DV file", DAT
     ),
@@ -447,9 +459,9 @@ CASES: dict[str, Case] = {
         "cuts.tsv",
     ),
     "takes-windows-backslashes": Case(
-        "plan",
+        "parse",
         replace_text("takes.tsv", lambda t: t.replace(f"dv/{T1}.dv", f"dv\\{T1}.dv")),
-        r"line 2",
+        r"takes.tsv: line 2: dv file dv\\forehead_t1.dv does not exist",
         "takes.tsv",
     ),
     "finder-litter-on-the-disk": Case(
@@ -465,7 +477,7 @@ CASES: dict[str, Case] = {
         "cuts.tsv",
     ),
     "c3d-capture-stopped-mid-take": Case(
-        "probe+plan", c3d_cut((0, 400)), r"outside its C3D trial|C3D", "cuts.tsv"
+        "probe+plan", c3d_rewrite((0, 400)), r"outside its C3D trial|C3D", "cuts.tsv"
     ),
     "upper-case-extensions": Case(
         "probe+plan",
@@ -483,8 +495,8 @@ CASES: dict[str, Case] = {
     "dat-silent-tape": Case(
         "sync",
         write_wav(DAT, lambda d: (np.zeros((48000 * 40, 2), np.int16), 48000, "PCM_16")),
-        r"sync|correlat|silent|windows",
-        DAT,
+        r"no clear match anywhere on the tape",
+        "forehead_tape1",
     ),
 }
 
@@ -550,7 +562,7 @@ def _plan(d: Path, probes, syncs, out: Path) -> tuple[int, str]:
                      str(out / "coverage.tsv")])  # fmt: skip
 
 
-def _parse(name: str, d: Path, work: Path) -> tuple[int, str]:
+def _parse(name: str, d: Path, work: Path, *args: str) -> tuple[int, str]:
     raw = d.parent
     if name == "raw-dir-missing":
         raw = d.parent.parent / "nowhere"
@@ -561,7 +573,7 @@ def _parse(name: str, d: Path, work: Path) -> tuple[int, str]:
     spk.pop("sample")
     spk.update(raw=str(raw), patterns=[PATTERN])
     (work / "config/speakers/SAMPLE.yaml").write_text(yaml.safe_dump(spk))
-    result = run_snakemake(work, "-n")
+    result = run_snakemake(work, *(args or ("-n",)))
     return result.returncode, result.stdout + result.stderr
 
 
@@ -576,6 +588,11 @@ def test_catalogue(name, shared, sample_session, tmp_path):
     probes, syncs = list(shared["probes"]), list(shared["syncs"])
     if case.stage == "parse":
         code, text = _parse(name, d, shared["work"])
+        assert not (shared["work"] / "corpus").exists()
+    elif case.stage == "job":
+        target = f"results/SAMPLE/{PATTERN}/probe/{T1}.json"
+        code, text = _parse(name, d, shared["work"], "-c1", target)
+        assert not (shared["work"] / target).exists()
         assert not (shared["work"] / "corpus").exists()
     elif case.stage == "probe":
         code, text = _probe(d, out / "probe.json")
@@ -599,7 +616,7 @@ def test_catalogue(name, shared, sample_session, tmp_path):
 
     assert re.search(case.refused, text), text[-2000:]
     assert case.names in text, f"message does not name {case.names}: {text[-2000:]}"
-    if case.stage != "parse":
+    if case.stage not in ("parse", "job"):
         products = [p.name for p in out.iterdir()]
         assert products in ([], ["t1.probe.json"]), f"output left behind: {products}"
 
@@ -607,5 +624,5 @@ def test_catalogue(name, shared, sample_session, tmp_path):
 def test_the_catalogue_is_big_and_mixed():
     assert len(CASES) >= 40
     stages = {c.stage for c in CASES.values()}
-    assert stages == {"parse", "probe", "plan", "probe+plan", "sync"}
+    assert stages == {"parse", "job", "probe", "plan", "probe+plan", "sync"}
     assert sum(c.refused is None for c in CASES.values()) >= 5

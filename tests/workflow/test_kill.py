@@ -5,8 +5,10 @@ SIGKILL is what a power cut, the OOM killer or a cluster preemption does: no cle
 runs, so the atomic writer's temporary files (``.<name>.<random>.part``) and Snakemake's
 lock stay behind. The build runs in a directory whose path has spaces and non-ASCII
 characters (`収録 話者A`), raw session included, so this is also the full sample build
-in such paths. The kill moments are random (seeded, printed): the first one waits for a
-temporary file in the staging tree, so that at least one kill is likely to leave one.
+in such paths. The kill moments are random (seeded, printed). Half of them are pinned to
+a write in the staging tree: as soon as a temporary file shows there the whole group is
+stopped (SIGSTOP, so the writer cannot finish its rename) and then killed, so that the
+next run does meet the leftovers that once wedged the release.
 """
 
 from __future__ import annotations
@@ -61,8 +63,9 @@ def _wait_and_kill(proc, deadline_s: float, until=None) -> bool:
         if proc.poll() is not None:
             return False
         if until is not None and until():
+            os.killpg(proc.pid, signal.SIGSTOP)  # freeze the moment: the writer too
             break
-        time.sleep(0.005)
+        time.sleep(0.002)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     return True
@@ -84,16 +87,16 @@ def test_killed_build_resumes_to_the_same_release(tmp_path):
             proc = _start(work, log)
             started = time.monotonic()
             if attempt % 2 == 0:
-                # a random moment while the take jobs write into staging
-                delay = rng.uniform(0.0, 20.0)
-                first = []
+                # the first write into staging after a random delay (leftovers of the
+                # earlier kills are not writes: only a new temporary file counts)
+                delay, old = rng.uniform(0.0, 30.0), set(_temps(staging))
 
-                def writing(first=first, delay=delay):
-                    if not first and _temps(staging):
-                        first.append(time.monotonic())
-                    return bool(first) and time.monotonic() - first[0] >= delay
+                def writing(delay=delay, old=old, started=started):
+                    if time.monotonic() - started < delay:
+                        return False
+                    return bool(set(_temps(staging)) - old)
 
-                killed = _wait_and_kill(proc, 900, until=writing)
+                killed = _wait_and_kill(proc, 1200, until=writing)
             else:
                 killed = _wait_and_kill(proc, rng.uniform(5.0, 60.0))
             if not killed:
@@ -104,6 +107,7 @@ def test_killed_build_resumes_to_the_same_release(tmp_path):
             assert unlock.returncode == 0, unlock.stderr[-2000:]
     print(f"killed after {moments} s; staging temp files after each kill: {leftovers}")
     assert moments, "the build finished before the first kill"
+    assert sum(leftovers) >= 1, "no kill left a temporary file in staging to resume over"
     result = run_snakemake(work, "-c2")
     assert result.returncode == 0, (result.stdout + result.stderr)[-4000:]
     release = work / "corpus" / RELEASE

@@ -102,6 +102,20 @@ def _tables_dir(spk, pattern):
     return Path("config/sample") / spk["id"] / pattern
 
 
+def _check_raw_files(tables, row):
+    """A take's files must be there when the workflow starts: one line naming takes.tsv,
+    the line and the file (a missing disk, a typo), not Snakemake's missing-input list."""
+    for kind in ("dv", "c3d", "dat"):
+        path = tables / row[kind]
+        if not path.is_file():
+            what = "is not a file" if path.exists() else "does not exist"
+            raise CorpusError(
+                f"{kind} file {row[kind]} {what} ({path})",
+                path=tables / "takes.tsv",
+                item=f"line {row['_line']}",
+            )
+
+
 def _load_session():
     """SESSION[speaker][pattern][take] = {"dv", "c3d", "dat", "items", "cuts"}."""
     session = {}
@@ -121,6 +135,8 @@ def _load_session():
                         item=f"line {row['_line']}",
                     )
                 takes[row["take"]] = {**row, "items": [], "cuts": []}
+                if "sample" not in spk:
+                    _check_raw_files(tables, row)
             for row in _read_rows(
                 tables / "cuts.tsv", "../schemas/cuts.schema.yaml", ("item_id",)
             ):
