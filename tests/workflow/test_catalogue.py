@@ -577,7 +577,16 @@ def _parse(name: str, d: Path, work: Path, *args: str) -> tuple[int, str]:
     return result.returncode, result.stdout + result.stderr
 
 
-@pytest.mark.parametrize("name", sorted(CASES))
+# the cases that run snakemake (a few seconds each) are slow; the others run in-process
+CASE_PARAMS = [
+    pytest.param(name, marks=pytest.mark.slow)
+    if CASES[name].stage in ("parse", "job", "sync")
+    else name
+    for name in sorted(CASES)
+]
+
+
+@pytest.mark.parametrize("name", CASE_PARAMS)
 def test_catalogue(name, shared, sample_session, tmp_path):
     case = CASES[name]
     d = _case_dir(sample_session, tmp_path)

@@ -104,7 +104,8 @@ def _tables_dir(spk, pattern):
 
 def _check_raw_files(tables, row):
     """A take's files must be there when the workflow starts: one line naming takes.tsv,
-    the line and the file (a missing disk, a typo), not Snakemake's missing-input list."""
+    the line and the file (a missing disk, a typo), not Snakemake's missing-input list.
+    """
     for kind in ("dv", "c3d", "dat"):
         path = tables / row[kind]
         if not path.is_file():
