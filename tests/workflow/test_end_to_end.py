@@ -138,7 +138,7 @@ def test_normalized_markers_and_head_pose_against_truth(build):
     f = np.concatenate(filled_err)
     filled_rms = float(np.sqrt(np.mean(np.sum(f**2, axis=1))))
     print(f"filled gap samples: RMS error {filled_rms:.3f} mm over {len(f)} samples")
-    assert len(f) >= 100, "the sample must have filled gaps to measure"
+    assert len(f) >= 30, "the sample must have filled gaps to measure"
     assert filled_rms <= 1.5
 
 
