@@ -81,9 +81,12 @@ def _replace_line(text: str, start: str, change) -> str:
     return "\n".join(lines)
 
 
+RELEASE_JOBS = Counter({"release": 1, "viewer": 2, "all": 1})
+"""The release and what reads it (one viewer page per face pattern)."""
+
 FACE_JOBS = (
     _per_take("facemap", FACE_TAKES) + Counter({"facemap_figure": 2, "qc": 2})
-) + Counter({"release": 1, "all": 1})
+) + RELEASE_JOBS
 
 
 def test_layout_edit_reruns_every_job_that_reads_it(work):
@@ -94,8 +97,8 @@ def test_layout_edit_reruns_every_job_that_reads_it(work):
     with edited(layout, lambda t: _replace_line(t, "forehead_l_1\t", move)):
         jobs = planned(work)
     every = Counter({"probe": 6, "sync": 6, "plan": 3, "reference": 3, "qc": 3})
-    every += Counter({"facemap_figure": 2, "release": 1, "all": 1})
-    for rule in ("segment", "normalize", "qc_take"):
+    every += Counter({"facemap_figure": 2}) + RELEASE_JOBS
+    for rule in ("segment", "proxy", "normalize", "qc_take"):
         every += _per_take(rule, TAKES)
     every += _per_take("facemap", FACE_TAKES)
     assert jobs == every
@@ -110,8 +113,8 @@ def test_inventory_edit_reruns_the_takes_of_the_changed_item(work):
     with edited(inventory, lambda t: _replace_line(t, "a01\t", recat)):
         jobs = planned(work)
     first = [t for t in TAKES if t.endswith("_t1")]
-    want = Counter({"plan": 3, "qc": 3, "release": 1, "all": 1})
-    for rule in ("segment", "normalize", "qc_take"):
+    want = Counter({"plan": 3, "qc": 3}) + RELEASE_JOBS
+    for rule in ("segment", "proxy", "normalize", "qc_take"):
         want += _per_take(rule, first)
     want += _per_take("facemap", [t for t in first if t in FACE_TAKES])
     assert jobs == want
@@ -147,7 +150,7 @@ def test_texts_edit_reruns_the_release_which_names_the_changed_subtree(work):
     original = config.read_bytes()
     try:
         _set_texts(work, "config/texts.tsv")
-        assert planned(work) == Counter({"release": 1, "all": 1})
+        assert planned(work) == RELEASE_JOBS
         result = run_snakemake(work, "-c1")
         assert result.returncode != 0
         text = result.stdout + result.stderr
@@ -156,7 +159,7 @@ def test_texts_edit_reruns_the_release_which_names_the_changed_subtree(work):
         assert "utterances.parquet" in text or "'.'" in text or " . " in text, text[-3000:]
         assert "Traceback" not in text
         with edited(texts, lambda t: t.replace("あらゆる", "あらゆる ")):
-            assert planned(work) == Counter({"release": 1, "all": 1})
+            assert planned(work) == RELEASE_JOBS
     finally:
         config.write_bytes(original)
         texts.unlink()
