@@ -48,8 +48,11 @@ normalize:
   max_rms_mm: null
 
 facemap:
+  # each .glb reproduces its Parquet within max_error_mm (maximum over frames and
+  # vertices); mocap noise is full rank, so that takes most of a clip's frames as
+  # components: the cap is only a guard (a clip that reaches it records its error)
   max_error_mm: 0.1
-  max_components: 16
+  max_components: 512
 
 # MP4 proxies (video_mp4/<item>.mp4): libx264 preset chosen by benchmarks/proxy_speed.py,
 # quality (crf), keyframe distance in frames (seeking), AAC bit rate

@@ -92,7 +92,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="PCA bound: keep the fewest components with max error <= this (default 0.1)",
     )
     parser.add_argument(
-        "--max-components", type=int, default=16, help="cap on PCA components (default 16)"
+        "--max-components",
+        type=int,
+        default=512,
+        help="cap on PCA components (default 512; a clip at the cap may exceed the bound)",
     )
     parser.add_argument(
         "--max-distance-mm",
@@ -198,7 +201,8 @@ def run(args: argparse.Namespace) -> int:
         print(
             f"{summary.utterance_id}: K={summary.face_pca_components} "
             f"rms={summary.face_recon_rms_mm:.4f} mm "
-            f"max={summary.face_recon_max_mm:.4f} mm",
+            f"max={summary.face_recon_max_mm:.4f} mm"
+            + ("" if summary.within_bound else f" ABOVE THE BOUND {args.max_error_mm} mm"),
             file=sys.stderr,
         )
     write_text_atomic(args.summary, json.dumps(records, indent=2, sort_keys=True) + "\n")

@@ -561,6 +561,9 @@ class FaceSummary:
     face_recon_rms_mm, face_recon_max_mm
         Error of the ``.glb`` against the displacements it encodes, mm (RMS and maximum
         over frames and vertices of the Euclidean error).
+    face_recon_bound_mm
+        The bound the clip was built to (``facemap.max_error_mm``): ``face_recon_max_mm``
+        is at most this unless the component cap was reached.
     face_vertices_without_marker
         Vertices with no admissible marker (no motion at all).
     face_missing_fraction
@@ -574,6 +577,12 @@ class FaceSummary:
     face_recon_max_mm: float
     face_vertices_without_marker: int
     face_missing_fraction: float
+    face_recon_bound_mm: float = 0.1
+
+    @property
+    def within_bound(self) -> bool:
+        """Whether the ``.glb`` met its bound (False only when the cap was reached)."""
+        return self.face_recon_max_mm <= self.face_recon_bound_mm
 
     def as_record(self) -> dict[str, object]:
         return {
@@ -581,6 +590,7 @@ class FaceSummary:
             "face_pca_components": self.face_pca_components,
             "face_recon_rms_mm": round(self.face_recon_rms_mm, 6),
             "face_recon_max_mm": round(self.face_recon_max_mm, 6),
+            "face_recon_bound_mm": self.face_recon_bound_mm,
             "face_vertices_without_marker": self.face_vertices_without_marker,
             "face_missing_fraction": round(self.face_missing_fraction, 6),
         }
@@ -619,7 +629,7 @@ def facemap_utterance(
     glb_path: str | Path,
     *,
     max_error_mm: float = 0.1,
-    max_components: int = 16,
+    max_components: int = 512,
     metadata: Mapping[str, object] | None = None,
 ) -> FaceSummary:
     """Map one utterance and write its ``face/<item>.parquet`` and ``face/<item>.glb``.
@@ -676,6 +686,7 @@ def facemap_utterance(
         "face_pca_components": clip.n_components,
         "face_recon_rms_mm": round(clip.rms_mm, 6),
         "face_recon_max_mm": round(clip.max_mm, 6),
+        "face_recon_bound_mm": max_error_mm,
         "mocap_period_s": period,
     }
     data = gltf.glb_bytes(
@@ -696,4 +707,5 @@ def facemap_utterance(
         clip.max_mm,
         int(unmapped.size),
         missing,
+        float(max_error_mm),
     )

@@ -92,14 +92,18 @@ def reconstruct_mm(targets_m: np.ndarray, weights: np.ndarray) -> np.ndarray:
 
 
 def pca_morph_clip(
-    displacements_mm: np.ndarray, *, max_error_mm: float = 0.1, max_components: int = 16
+    displacements_mm: np.ndarray, *, max_error_mm: float = 0.1, max_components: int = 512
 ) -> MorphClip:
     """Compress a displacement clip into a few principal components.
 
     K is the smallest number of components whose reconstruction has a maximum error
     (over frames and vertices, Euclidean, mm) of at most ``max_error_mm``, but at least 1
     and at most ``max_components``; when the cap is reached the error can exceed the
-    bound, and the returned ``max_mm`` says by how much.
+    bound, and the returned ``max_mm`` says by how much. Measured marker noise is full
+    rank, so a sub-millimetre bound on the maximum takes most of a clip's frames as
+    components (K = n_frames - 1 reproduces any clip up to float32 rounding): the file
+    then holds about K × n_vertices × 12 bytes of targets, the size of the per-frame
+    positions, and every frame within the bound.
 
     Parameters
     ----------

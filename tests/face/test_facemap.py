@@ -728,7 +728,7 @@ def test_cli_on_the_template_writes_parquet_glb_and_summary(tmp_path, layout, me
         err = np.linalg.norm(shown - d.reshape(n, -1, 3), axis=2)
         assert err.max() <= rec["face_recon_max_mm"] + 1e-5
         assert rec["face_vertices_without_marker"] == 0
-        assert 1 <= rec["face_pca_components"] <= 16
+        assert rec["face_recon_max_mm"] <= rec["face_recon_bound_mm"] == 0.1
     # same inputs, same bytes
     first = {p.name: p.read_bytes() for p in face.iterdir()}
     assert main(args) == 0

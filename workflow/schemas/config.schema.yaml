@@ -87,7 +87,7 @@ properties:
     default: {}
     properties:
       max_error_mm: {type: number, exclusiveMinimum: 0, default: 0.1}
-      max_components: {type: integer, minimum: 1, default: 16}
+      max_components: {type: integer, minimum: 1, default: 512}
   proxy:
     type: object
     additionalProperties: false
