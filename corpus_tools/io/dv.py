@@ -3,7 +3,8 @@
 A DV file here is a raw DIF stream of NTSC (525/60) DV25 frames of exactly
 :data:`DV_FRAME_BYTES` bytes each: frame ``k`` is bytes ``[k * 120000, (k + 1) * 120000)``.
 That fixed size is what makes clips exact and cheap: a clip is a byte range of whole frames,
-so :func:`cut_dv` copies bytes and never re-encodes or remuxes (a remux with ffmpeg rewrites
+so :func:`cut_dv` copies bytes (in the kernel, :func:`copy_byte_range`) and never
+re-encodes or remuxes (a remux with ffmpeg rewrites
 every frame's timecode and the recording date, see DESIGN.md).
 
 Timecode is read from every frame's subcode pack (0x13) by :mod:`corpus_tools.io.dv_dif`,
@@ -26,6 +27,7 @@ of ``audio_samples_for_frames(n_frames)``).
 
 from __future__ import annotations
 
+import errno
 import functools
 import itertools
 import mmap
@@ -59,6 +61,7 @@ __all__ = [
     "HEIGHT",
     "WIDTH",
     "DvInfo",
+    "copy_byte_range",
     "cut_dv",
     "extract_dv_from_avi",
     "iter_dv_audio",
@@ -445,15 +448,72 @@ def cut_dv(
     dif = open_dif(src, (0, 1))
     _check_range(dif.path, dif.n_frames, first_frame, n_frames)
     open_dif(src, (first_frame, first_frame + n_frames))  # the frames copied are DV
-    remaining = n_frames * DV_FRAME_BYTES
     with open(dif.path, "rb") as fin, atomic_path(dst) as tmp, open(tmp, "wb") as fout:
-        fin.seek(first_frame * DV_FRAME_BYTES)
-        while remaining:
-            chunk = fin.read(min(remaining, 64 * DV_FRAME_BYTES))
-            if not chunk:
-                raise CorpusError("file shrank while being cut", path=dif.path)
-            fout.write(chunk)
-            remaining -= len(chunk)
+        copied = copy_byte_range(
+            fin.fileno(),
+            fout.fileno(),
+            first_frame * DV_FRAME_BYTES,
+            n_frames * DV_FRAME_BYTES,
+        )
+        if copied != n_frames * DV_FRAME_BYTES:
+            raise CorpusError("file shrank while being cut", path=dif.path)
+
+
+#: errors on which a copy goes on with the next method (the kernel lacks the call, or
+#: it does not support this pair of files or file systems)
+_NO_KERNEL_COPY = frozenset(
+    {errno.ENOSYS, errno.EXDEV, errno.EINVAL, errno.EOPNOTSUPP, errno.ENOTSUP, errno.EBADF}
+)
+_COPY_CHUNK = 64 * DV_FRAME_BYTES
+
+
+def copy_byte_range(src_fd: int, dst_fd: int, offset: int, count: int) -> int:
+    """Append bytes ``[offset, offset + count)`` of ``src_fd`` to ``dst_fd``: the count.
+
+    The bytes are moved by the kernel, without passing through Python buffers:
+    ``os.copy_file_range`` (Linux 4.5+; within one file system it may share extents
+    instead of copying), else ``os.sendfile`` (file to file on Linux 2.6.33+), else a
+    buffered ``read``/``write`` loop. Each method continues where the previous one
+    stopped, so a fallback part-way through still yields the same bytes. ``src_fd``'s own
+    file position is not used or moved; ``dst_fd`` is written at its current offset (flush
+    a buffered writer on it first).
+    Fewer than ``count`` bytes come back only when the source ends early.
+    """
+    done = 0
+    for method in (_copy_file_range, _sendfile):
+        if method is None:
+            continue
+        try:
+            while done < count:
+                n = method(src_fd, dst_fd, offset + done, min(count - done, 1 << 30))
+                if n == 0:
+                    return done  # end of the source
+                done += n
+            return done
+        except OSError as exc:
+            if exc.errno not in _NO_KERNEL_COPY:
+                raise
+    while done < count:
+        chunk = os.pread(src_fd, min(count - done, _COPY_CHUNK), offset + done)
+        if not chunk:
+            break
+        view = memoryview(chunk)
+        while view:
+            view = view[os.write(dst_fd, view) :]
+        done += len(chunk)
+    return done
+
+
+def _kernel_copy(src_fd: int, dst_fd: int, offset: int, count: int) -> int:
+    return os.copy_file_range(src_fd, dst_fd, count, offset)
+
+
+def _kernel_sendfile(src_fd: int, dst_fd: int, offset: int, count: int) -> int:
+    return os.sendfile(dst_fd, src_fd, offset, count)
+
+
+_copy_file_range = _kernel_copy if hasattr(os, "copy_file_range") else None
+_sendfile = _kernel_sendfile if hasattr(os, "sendfile") else None
 
 
 # --------------------------------------------------------------------------- writing

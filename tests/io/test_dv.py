@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+import os
 import subprocess
 from datetime import datetime
 from fractions import Fraction
@@ -311,6 +313,47 @@ def test_refuses_missing_and_non_drop_timecode(tmp_path, take):
     ndf.tofile(tmp_path / "ndf.dv")
     with pytest.raises(CorpusError, match="non-drop-frame timecode at frame 3"):
         dv.probe_dv(tmp_path / "ndf.dv")
+
+
+@pytest.mark.parametrize(
+    "refused", [(), ("copy_file_range",), ("copy_file_range", "sendfile")]
+)
+def test_cut_same_bytes_by_every_copy_method(tmp_path, take, monkeypatch, refused):
+    """Kernel copy, sendfile and the buffered loop give the source's bytes.
+
+    A refused method raises as the kernel does when it lacks the call (ENOSYS) or the
+    file systems differ (EXDEV); the cut then goes on with the next method.
+    """
+    src, _ = take
+    calls = []
+
+    def refuse(err):
+        def method(*args):
+            calls.append(err)
+            raise OSError(err, os.strerror(err))
+
+        return method
+
+    if "copy_file_range" in refused:
+        monkeypatch.setattr(dv, "_copy_file_range", refuse(errno.ENOSYS))
+    if "sendfile" in refused:
+        monkeypatch.setattr(dv, "_sendfile", refuse(errno.EXDEV))
+    monkeypatch.setattr(dv, "_COPY_CHUNK", 3 * dv.DV_FRAME_BYTES + 7)  # several chunks
+    dst = tmp_path / "clip.dv"
+    dv.cut_dv(src, dst, 5, 31)
+    raw = src.read_bytes()
+    assert dst.read_bytes() == raw[5 * dv.DV_FRAME_BYTES : 36 * dv.DV_FRAME_BYTES]
+    assert len(calls) == len(refused)
+
+
+def test_copy_byte_range_stops_at_end_of_source(tmp_path):
+    src, dst = tmp_path / "src.bin", tmp_path / "dst.bin"
+    src.write_bytes(bytes(range(256)) * 10)
+    with open(src, "rb") as fin, open(dst, "wb") as fout:
+        fout.write(b"head")
+        fout.flush()  # the copy writes at the descriptor's offset, past Python's buffer
+        assert dv.copy_byte_range(fin.fileno(), fout.fileno(), 2500, 500) == 60
+    assert dst.read_bytes() == b"head" + src.read_bytes()[2500:]
 
 
 def test_refuses_range_outside_file(tmp_path, take):
