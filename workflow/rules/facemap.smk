@@ -42,9 +42,10 @@ for _sid, _pat, _take in TAKES:
             placement=face_model(_sid)["placement"],
             layout=SPEAKERS[_sid]["layout"],
         output:
+            # records first: the release asks for them (see segment.smk: producer lookup)
+            records=f"results/{_sid}/{_pat}/records/{_take}.facemap.json",
             motion=item_files(_sid, _pat, _take, "face", "parquet"),
             glb=item_files(_sid, _pat, _take, "face", "glb"),
-            records=f"results/{_sid}/{_pat}/records/{_take}.facemap.json",
         log:
             f"logs/{_sid}/{_pat}/facemap/{_take}.log",
         benchmark:

@@ -31,11 +31,11 @@ rule reference:
 
 
 for _sid, _pat, _take in TAKES:
-    _face_outputs = (
-        {"markers": item_files(_sid, _pat, _take, "markers", "parquet")}
-        if has_face(_pat)
-        else {}
-    )
+    # records first, then facemap's inputs (see segment.smk: producer lookup)
+    _outputs = {"records": f"results/{_sid}/{_pat}/records/{_take}.normalize.json"}
+    if has_face(_pat):
+        _outputs["markers"] = item_files(_sid, _pat, _take, "markers", "parquet")
+    _outputs["headpose"] = item_files(_sid, _pat, _take, "headpose", "parquet")
 
     rule:
         name:
@@ -45,9 +45,7 @@ for _sid, _pat, _take in TAKES:
             clips=item_files(_sid, _pat, _take, "mocap", "c3d"),
             layout=SPEAKERS[_sid]["layout"],
         output:
-            **_face_outputs,
-            headpose=item_files(_sid, _pat, _take, "headpose", "parquet"),
-            records=f"results/{_sid}/{_pat}/records/{_take}.normalize.json",
+            **_outputs,
         log:
             f"logs/{_sid}/{_pat}/normalize/{_take}.log",
         benchmark:

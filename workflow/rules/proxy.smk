@@ -12,8 +12,9 @@ for _sid, _pat, _take in TAKES:
             audio=item_files(_sid, _pat, _take, "audio", "wav"),
             segment=f"results/{_sid}/{_pat}/records/{_take}.segment.json",
         output:
-            mp4=item_files(_sid, _pat, _take, "video_mp4", "mp4"),
+            # records first: the release asks for them (see segment.smk: producer lookup)
             records=f"results/{_sid}/{_pat}/records/{_take}.proxy.json",
+            mp4=item_files(_sid, _pat, _take, "video_mp4", "mp4"),
         log:
             f"logs/{_sid}/{_pat}/proxy/{_take}.log",
         benchmark:

@@ -56,12 +56,14 @@ for _sid, _pat, _take in TAKES:
             c3d=raw_file(_sid, _pat, _take, "c3d"),
             dat=raw_file(_sid, _pat, _take, "dat"),
         output:
-            # mocap first: Snakemake finds the producer of each of normalize's inputs by
-            # scanning this list in order, so the clips it asks for are found soonest
+            # Snakemake finds the producer of an input file by matching it against this
+            # list in order, compiling a regex for every entry it passes: the records
+            # (what qc_take, proxy and the release ask for) first, then the mocap clips
+            # (normalize's inputs), then video and audio (the proxies')
+            records=f"results/{_sid}/{_pat}/records/{_take}.segment.json",
             mocap=item_files(_sid, _pat, _take, "mocap", "c3d"),
             video=item_files(_sid, _pat, _take, "video", "dv"),
             audio=item_files(_sid, _pat, _take, "audio", "wav"),
-            records=f"results/{_sid}/{_pat}/records/{_take}.segment.json",
         log:
             f"logs/{_sid}/{_pat}/segment/{_take}.log",
         benchmark:
