@@ -38,7 +38,7 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 
@@ -88,7 +88,23 @@ DEFAULT_LAYOUT = REPO_ROOT / "config" / "layouts" / "atr137.tsv"
 ITEMS_CHOICES = ("sample", "all")
 NOISE_MM = 0.2
 """Measurement noise, standard deviation per coordinate (mm)."""
-CAMERA_MIC = {"snr_db": 20.0, "band_hz": (150.0, 5000.0), "gain": 0.25, "rt60_s": 0.2}
+
+
+class _MicSettings(TypedDict):
+    """Keywords of :func:`~corpus_tools.sample.acoustics.iter_camera_mic`."""
+
+    snr_db: float
+    band_hz: tuple[float, float]
+    gain: float
+    rt60_s: float
+
+
+CAMERA_MIC: _MicSettings = {
+    "snr_db": 20.0,
+    "band_hz": (150.0, 5000.0),
+    "gain": 0.25,
+    "rt60_s": 0.2,
+}
 CAMERA_MIC_DRR_DB = 8.0
 DAT_SNR_DB = 40.0
 _CHUNK_FRAMES = 4800  # mocap frames per processing chunk (40 s)
