@@ -339,14 +339,14 @@ def _coarse(
     n_win = round(params.window_s * rate_hz)
     t_seg, checks, ratio = [], [], []
     for s0, lags in _coarse_candidates(video.envelope, dd, params, take, dat_name):
-        t_c = (s0 + ls / 2) / rc
-        span = (s0 / rc, (s0 + ls) / rc)
-        n_check = params.verify_windows * (2 if params.room_tail_s > 0 else 1)
-        keys = _pick_windows(video, rate_hz, span, n_check, n_win)
-        subs = _sub_windows(video, rate_hz, params, keys, t_c) if lags else None
-        found = [_check_candidate(video, dat, rate_hz, params, subs, g) for g in lags]
-        if not found:
+        if not lags:
             continue
+        t_c = (s0 + ls / 2) / rc
+        segment = (s0 / rc, (s0 + ls) / rc)
+        n_check = params.verify_windows * (2 if params.room_tail_s > 0 else 1)
+        keys = _pick_windows(video, rate_hz, segment, n_check, n_win)
+        subs = _sub_windows(video, rate_hz, params, keys, t_c)
+        found = [_check_candidate(video, dat, rate_hz, params, subs, g) for g in lags]
         order = sorted(range(len(found)), key=lambda i: -found[i].psr)
         first = found[order[0]]
         second = found[order[1]].psr if len(order) > 1 else 1.0

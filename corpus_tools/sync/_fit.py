@@ -168,10 +168,12 @@ def fit_tape_drift(
     n_take = len(results)
     rows_t, rows_y, rows_k = [], [], []
     for k, r in enumerate(results):
-        for t, y, u in zip(r.window_times_s, r.window_lags_s, r.window_used, strict=True):
-            if u:
-                rows_t.append(t)
-                rows_y.append(y)
+        for ti, yi, ui in zip(
+            r.window_times_s, r.window_lags_s, r.window_used, strict=True
+        ):
+            if ui:
+                rows_t.append(ti)
+                rows_y.append(yi)
                 rows_k.append(k)
     t = np.array(rows_t)
     y = np.array(rows_y)
