@@ -1,7 +1,9 @@
 """The ``markers`` and ``headpose`` Parquet products: schemas, writers, readers.
 
 Read first: :func:`markers_table` and :func:`write_table` (how normalize writes them),
-:func:`read_markers` and :func:`read_headpose` (the one reader of each).
+:func:`read_markers` and :func:`read_headpose` (the one reader of each: the stages and
+the loader, :mod:`corpus_tools.dataset`, use them), :func:`arrow_to_numpy` (columns to
+numpy without pandas).
 
 Why this module exists
 ----------------------
@@ -258,8 +260,10 @@ def write_table(table: pa.Table, path: str | os.PathLike[str]) -> None:
 
 
 def _read(path: str | os.PathLike[str], schema: pa.Schema, what: str) -> pa.Table:
-    try:
-        table = pq.read_table(path)
+    if not Path(path).is_file():
+        raise CorpusError(f"{what} file not found", path=path)
+    try:  # ParquetFile: pq.read_table would import pyarrow.dataset for one file
+        table = pq.ParquetFile(path).read(use_threads=False)
     except (OSError, pa.ArrowException) as exc:
         raise CorpusError(
             f"cannot read the {what} Parquet file ({exc})", path=path
@@ -307,6 +311,9 @@ class MarkerFrames:
     filled, valid
         Shape (n_frames, n_markers), bool: the ``filled`` and ``valid`` columns (False
         for a (frame, marker) pair the file has no row for).
+    regions
+        The region of each marker (``head``, ``face``, ``neck``, ...), in the order of
+        ``markers``; empty when the file has no ``region`` column.
     """
 
     utterance_id: str
@@ -316,6 +323,7 @@ class MarkerFrames:
     positions_mm: np.ndarray
     filled: np.ndarray
     valid: np.ndarray
+    regions: tuple[str, ...] = ()
 
     def select(self, names: Sequence[str]) -> np.ndarray:
         """Positions of ``names`` (n_frames, len(names), 3); NaN for a marker not here."""
@@ -342,18 +350,26 @@ _MARKER_KINDS = {
 }
 """The columns :func:`read_markers` reads, with the kind of type each must have."""
 
+_REGION_KIND = ("string", lambda t: pa.types.is_string(t) or _is_string_dictionary(t))
+"""``region``: read when the file has it."""
+
 
 def _is_string_dictionary(t: pa.DataType) -> bool:
     return pa.types.is_dictionary(t) and pa.types.is_string(t.value_type)
 
 
-def read_markers(path: str | os.PathLike[str]) -> MarkerFrames:
+def read_markers(
+    path: str | os.PathLike[str], *, dtype: type[np.floating] = np.float64
+) -> MarkerFrames:
     """Read one utterance's ``markers`` Parquet (the normalize stage's product).
 
-    The one reader of this product (the face map, QC and tests use it). It needs the
-    columns of :data:`MARKERS_SCHEMA` but ``region``, each of the right kind (an integer
-    ``frame``, floating-point ``time_s`` and ``x, y, z``, boolean flags, string or
-    dictionary-of-string ``marker``); the exact widths are the writer's business.
+    The one reader of this product (the face map, QC, the loader and tests use it). It
+    needs the columns of :data:`MARKERS_SCHEMA` but ``region``, each of the right kind
+    (an integer ``frame``, floating-point ``time_s`` and ``x, y, z``, boolean flags,
+    string or dictionary-of-string ``marker``, and ``region`` if present); the exact
+    widths are the writer's business. ``dtype`` is that of ``positions_mm``:
+    ``np.float64`` (what the stages compute in) or ``np.float32`` (the stored values,
+    what the loader returns).
 
     The normalize stage writes a full grid, frame-major with the markers in layout order
     in every frame; that layout is recognised and reshaped directly (a few array
@@ -368,6 +384,8 @@ def read_markers(path: str | os.PathLike[str]) -> MarkerFrames:
         If the file is missing or unreadable, lacks a column, holds more than one
         utterance, repeats a (frame, marker) pair or gives one frame two times.
     """
+    if dtype not in (np.float32, np.float64):
+        raise ValueError(f"dtype must be np.float32 or np.float64, got {dtype!r}")
     path = Path(path)
     if not path.is_file():
         raise CorpusError("markers file not found", path=path)
@@ -381,7 +399,10 @@ def read_markers(path: str | os.PathLike[str]) -> MarkerFrames:
         raise CorpusError(
             f"not a markers table: missing column(s) {', '.join(missing)}", path=path
         )
-    for name, (kind, is_kind) in _MARKER_KINDS.items():
+    kinds = dict(_MARKER_KINDS)
+    if "region" in schema.names:
+        kinds["region"] = _REGION_KIND
+    for name, (kind, is_kind) in kinds.items():
         actual = schema.field(name).type
         if not is_kind(actual):
             raise CorpusError(
@@ -389,7 +410,7 @@ def read_markers(path: str | os.PathLike[str]) -> MarkerFrames:
                 path=path,
             )
     utterance_id = _constant_string_column(parquet, "utterance_id")
-    columns = [c for c in _MARKER_KINDS if c != "utterance_id" or utterance_id is None]
+    columns = [c for c in kinds if c != "utterance_id" or utterance_id is None]
     table = parquet.read(columns=columns, use_threads=False)
     if table.num_rows == 0:
         raise CorpusError("markers table has no rows", path=path)
@@ -403,8 +424,16 @@ def read_markers(path: str | os.PathLike[str]) -> MarkerFrames:
         utterance_id = str(uniq[0])
     frame = arrow_to_numpy(table.column("frame")).astype(np.int64)
     time_s = arrow_to_numpy(table.column("time_s")).astype(np.float64)
-    codes, dictionary = _marker_codes(table.column("marker"), path)
-    xyz = np.empty((table.num_rows, 3))
+    codes, dictionary = _string_codes(table.column("marker"), "a marker name", path)
+
+    def regions_of(rows: np.ndarray) -> tuple[str, ...]:
+        """The regions in these rows (none when the file has no region column)."""
+        if "region" not in kinds:
+            return ()
+        region, region_names = _string_codes(table.column("region"), "a region", path)
+        return tuple(str(region_names[c]) for c in region[rows])
+
+    xyz = np.empty((table.num_rows, 3), dtype=dtype)
     for k, c in enumerate("xyz"):
         xyz[:, k] = arrow_to_numpy(table.column(c))
     valid = arrow_to_numpy(table.column("valid")).astype(bool)
@@ -428,10 +457,12 @@ def read_markers(path: str | os.PathLike[str]) -> MarkerFrames:
             xyz.reshape(*shape, 3),
             filled.reshape(shape),
             valid.reshape(shape),
+            regions_of(np.arange(order.size)),  # the first frame's rows
         )
     # markers in order of first appearance (the file's layout order)
     used, first = np.unique(codes, return_index=True)
-    used = used[np.argsort(first)]
+    appearance = np.argsort(first)
+    used = used[appearance]
     names = [str(dictionary[c]) for c in used]
     remap = np.full(len(dictionary), -1, dtype=np.int64)
     remap[used] = np.arange(used.size)
@@ -449,13 +480,20 @@ def read_markers(path: str | os.PathLike[str]) -> MarkerFrames:
             f"{int(frames[dup // len(names)])}",
             path=path,
         )
-    pos = np.full((frames.size, len(names), 3), np.nan)
+    pos = np.full((frames.size, len(names), 3), np.nan, dtype=dtype)
     pos[fcode, mcode] = xyz
     flags = np.zeros((2, frames.size, len(names)), dtype=bool)
     flags[0, fcode, mcode] = filled
     flags[1, fcode, mcode] = valid
     return MarkerFrames(
-        utterance_id, frames.astype(np.int32), frame_time, tuple(names), pos, *flags
+        utterance_id,
+        frames.astype(np.int32),
+        frame_time,
+        tuple(names),
+        pos,
+        flags[0],
+        flags[1],
+        regions_of(first[appearance]),  # a marker's region: that of its first row
     )
 
 
@@ -497,7 +535,9 @@ def _constant_string_column(parquet: pq.ParquetFile, name: str) -> str | None:
     return value
 
 
-def _marker_codes(column: pa.ChunkedArray, path: Path) -> tuple[np.ndarray, list]:
+def _string_codes(
+    column: pa.ChunkedArray, what: str, path: Path
+) -> tuple[np.ndarray, list]:
     """Integer codes (int64, one per row) and the distinct names they index.
 
     A single dictionary chunk with distinct values (what pyarrow reads from a file
@@ -506,7 +546,7 @@ def _marker_codes(column: pa.ChunkedArray, path: Path) -> tuple[np.ndarray, list
     """
     marker = column.combine_chunks()
     if marker.null_count:
-        raise CorpusError("markers table has rows without a marker name", path=path)
+        raise CorpusError(f"markers table has rows without {what}", path=path)
     if pa.types.is_dictionary(marker.type):
         dictionary = marker.dictionary.to_pylist()
         if (
@@ -541,9 +581,11 @@ def arrow_to_numpy(column: pa.ChunkedArray | pa.Array) -> np.ndarray:
     """A numeric or boolean Arrow column without nulls as a (read-only) numpy array.
 
     Why not ``to_numpy``: pyarrow imports pandas on its first ``to_numpy`` or
-    ``pa.array`` (a large part of a take job's start-up), and this stage needs
-    nothing of pandas. Columns with nulls or of other types take ``to_numpy`` (NaN for
-    a null float).
+    ``pa.array`` (a large part of a take job's start-up, more than the loader's whole
+    read of an utterance), and the readers need nothing of pandas. The corpus tables
+    hold such columns, so the data buffer is viewed directly (booleans unpacked from
+    their bitmap); columns with nulls or of other types take ``to_numpy`` (NaN for a
+    null float). Copy the result (``np.array``) to write into it.
     """
     arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
     if arr.null_count == 0 and pa.types.is_boolean(arr.type):
@@ -583,6 +625,7 @@ def _regular_grid(frame: np.ndarray, codes: np.ndarray) -> tuple[int, np.ndarray
         return None
     grid = codes.reshape(n_frames, m)
     order = grid[0]
-    if np.unique(order).size != m or not (grid == order).all():
+    ranked = np.sort(order)  # distinct markers (np.unique would import numpy.ma)
+    if (ranked[1:] == ranked[:-1]).any() or not (grid == order).all():
         return None
     return n_frames, order

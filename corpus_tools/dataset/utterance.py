@@ -2,22 +2,24 @@
 
 An :class:`Utterance` wraps one row of the index (``utterances.parquet``); every reader
 opens its file only when called, checks the columns it needs, and returns a bundle from
-:mod:`corpus_tools.dataset.arrays`. Files are read with ``pyarrow.parquet.ParquetFile``,
-not ``read_table``, whose first call imports ``pyarrow.dataset`` (seconds on a busy
-machine, for nothing a one-file read needs), and columns become numpy arrays through
-:mod:`corpus_tools.dataset.columns`. Values are the stored ones, unconverted (float32
-markers, int16 audio by default), so a user sees exactly what the release holds.
+:mod:`corpus_tools.dataset.arrays`. The markers and head pose are read by the stages'
+own readers (:func:`corpus_tools.products.read_markers` and ``read_headpose``), the
+face table with ``pyarrow.parquet.ParquetFile`` (not ``read_table``, which imports
+``pyarrow.dataset`` for nothing a one-file read needs), columns become numpy arrays
+through :func:`corpus_tools.products.arrow_to_numpy`. Values are the stored ones,
+unconverted (float32 markers, int16 audio by default), so a user sees exactly what the
+release holds; every array returned is the caller's to write into.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
 from corpus_tools.dataset.arrays import Audio, FaceMotion, HeadPose, Markers, Pose, Video
-from corpus_tools.dataset.columns import array_numpy, column_numpy
 from corpus_tools.errors import CorpusError
 
 _POSE = ("qw", "qx", "qy", "qz", "tx", "ty", "tz", "rms_mm", "n_refs", "valid")
@@ -45,7 +47,22 @@ def _read_table(path: Path, columns: tuple[str, ...], what: str, uid: str) -> An
     return table
 
 
-_np = column_numpy
+def _np(table: Any, name: str) -> np.ndarray:
+    """A table column as a numpy array the caller may write into."""
+    from corpus_tools.products import arrow_to_numpy
+
+    return np.require(arrow_to_numpy(table.column(name)), requirements="W")
+
+
+_T = TypeVar("_T")
+
+
+def _for_item(read: Callable[[Path], _T], path: Path, item: str) -> _T:
+    """``read(path)``, its refusal naming the utterance too."""
+    try:
+        return read(path)
+    except CorpusError as exc:
+        raise CorpusError(exc.message, path=exc.path, item=item) from None
 
 
 class Utterance:
@@ -124,45 +141,31 @@ class Utterance:
 
     def markers(self) -> Markers:
         """The normalized markers as ``(frames, markers, 3)`` with names and masks."""
+        from corpus_tools.products import read_markers
+
         path = self.path("markers")
-        cols = ("frame", "time_s", "marker", "region", "x", "y", "z", "filled", "valid")
-        table = _read_table(path, cols, "markers", self.utterance_id)
-        marker_col = table.column("marker").combine_chunks()
-        region_col = table.column("region").combine_chunks()
-        names = tuple(marker_col.dictionary.to_pylist())
-        n_markers = len(names)
-        n_rows = table.num_rows
-        n_frames = n_rows // max(n_markers, 1)
-        codes = array_numpy(marker_col.indices)
-        frames = _np(table, "frame")
-        if n_frames * n_markers != n_rows or not (
-            np.array_equal(codes, np.tile(np.arange(n_markers), n_frames))
-            and np.array_equal(frames, np.repeat(frames[::n_markers], n_markers))
-        ):
+        m = _for_item(lambda p: read_markers(p, dtype=np.float32), path, self.utterance_id)
+        if not m.regions:
             raise CorpusError(
-                "markers rows are not frames x markers in layout order", path=path
+                "not a markers table: missing column(s) region",
+                path=path,
+                item=self.utterance_id,
             )
-        region_names = region_col.dictionary.to_pylist()
-        regions = tuple(
-            region_names[i] for i in array_numpy(region_col.indices)[:n_markers]
-        )
-        xyz = np.stack([_np(table, c) for c in ("x", "y", "z")], axis=-1)
-        shape = (n_frames, n_markers)
         return Markers(
-            names=names,
-            regions=regions,
-            frame=frames[::n_markers].copy(),
-            time_s=_np(table, "time_s")[::n_markers].copy(),
-            points_mm=xyz.reshape(*shape, 3),
-            valid=_np(table, "valid").reshape(shape),
-            filled=_np(table, "filled").reshape(shape),
+            names=m.markers,
+            regions=m.regions,
+            frame=m.frames,
+            time_s=m.time_s,
+            points_mm=m.positions_mm,
+            valid=m.valid,
+            filled=m.filled,
         )
 
     def headpose(self) -> HeadPose:
         """Head and neck pose per mocap frame (``lab = R(q) @ head + t``)."""
-        path = self.path("headpose")
-        cols = ("frame", "time_s", *_POSE, *(f"neck_{c}" for c in _POSE))
-        table = _read_table(path, cols, "headpose", self.utterance_id)
+        from corpus_tools.products import read_headpose
+
+        table = _for_item(read_headpose, self.path("headpose"), self.utterance_id)
 
         def pose(prefix: str) -> Pose:
             get = {c: _np(table, prefix + c) for c in _POSE}

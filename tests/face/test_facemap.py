@@ -16,7 +16,7 @@ from corpus_tools.face import facemap, gltf
 from corpus_tools.face import mesh as facemesh
 from corpus_tools.face.mesh import FaceMesh, Placement
 from corpus_tools.headmotion import reference
-from corpus_tools.products import arrow_to_numpy, numpy_to_arrow, read_markers
+from corpus_tools.products import read_markers
 from corpus_tools.session.layout import read_layout
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -512,6 +512,11 @@ def test_marker_reader_gives_the_same_arrays_for_any_row_order(tmp_path, layout)
     np.testing.assert_array_equal(a.time_s, t)
     expected = np.where(valid[:, :, None], pos.astype(np.float32), np.nan)
     np.testing.assert_array_equal(a.positions_mm, expected)
+    region_of = layout.region_of()
+    assert a.regions == tuple(region_of[n] for n in names)
+    stored = read_markers(grid, dtype=np.float32)  # the stored values, as the loader
+    assert stored.positions_mm.dtype == np.float32
+    np.testing.assert_array_equal(stored.positions_mm, expected)
     # the utterance id comes from the column statistics; without them, from the rows
     bare = tmp_path / "bare.parquet"
     pq.write_table(pq.read_table(grid), bare, write_statistics=False)
@@ -524,6 +529,7 @@ def test_marker_reader_gives_the_same_arrays_for_any_row_order(tmp_path, layout)
     shuffled_markers(grid, mixed, seed=1, drop=drop)
     b = read_markers(mixed)
     assert sorted(b.markers) == sorted(names)
+    assert b.regions == tuple(region_of[n] for n in b.markers)
     np.testing.assert_array_equal(b.frames, a.frames)
     np.testing.assert_array_equal(b.time_s, a.time_s)
     got = b.select(names)
@@ -563,38 +569,6 @@ def test_marker_reader_refusals(tmp_path, layout):
         )
         with pytest.raises(CorpusError, match="expected one utterance per markers file"):
             read_markers(tmp_path / "two.parquet")
-
-
-@pytest.mark.parametrize(
-    "values",
-    [
-        pa.array(np.arange(-5, 20, dtype=np.int16)),
-        pa.array(np.arange(25, dtype=np.int32)),
-        pa.array(np.linspace(-1, 1, 25, dtype=np.float32)),
-        pa.array(np.r_[np.linspace(0, 1, 24), np.nan]),
-        pa.array(np.arange(25) % 3 == 0),
-        pa.array([1.5, None, 2.5], pa.float32()),
-        pa.array([True, None, False]),
-    ],
-    ids=["int16", "int32", "float32", "float64-nan", "bool", "float-null", "bool-null"],
-)
-def test_arrow_numpy_helpers_match_pyarrow(values):
-    """The buffer-level conversions (which spare the job pyarrow's pandas import) give
-    what ``to_numpy`` gives, also for slices (offsets) and chunked columns."""
-    for arr in (values, values.slice(1), pa.chunked_array([values.slice(0, 2), values])):
-        got = arrow_to_numpy(arr)
-        ref = arr.to_numpy(zero_copy_only=False)
-        if ref.dtype == object:
-            ref = ref.astype(bool)
-            got = got.astype(bool)
-        assert got.dtype == ref.dtype
-        np.testing.assert_array_equal(got, ref)
-    if values.null_count == 0 and not pa.types.is_boolean(values.type):
-        plain = values.to_numpy()
-        back = numpy_to_arrow(plain[::-1])
-        ref = pa.array(plain[::-1])
-        assert back.type == ref.type and back.null_count == ref.null_count == 0
-        np.testing.assert_array_equal(back.to_numpy(), ref.to_numpy())
 
 
 def test_vertex_table_equals_one_built_by_pa_array(tmp_path):

@@ -1,41 +1,13 @@
-"""The loader without a built corpus: column conversion, the index, filters, bad input."""
+"""The loader without a built corpus: the index, filters, bad input."""
 
 from __future__ import annotations
 
-import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 from corpus_tools.dataset import open_release
-from corpus_tools.dataset.columns import array_numpy, column_numpy
 from corpus_tools.errors import CorpusError
-
-
-@pytest.mark.parametrize(
-    "values",
-    [
-        pa.array(np.arange(-50, 50, dtype=np.int8)),
-        pa.array(np.arange(1000, dtype=np.int16)),
-        pa.array(np.arange(1000, dtype=np.int32)),
-        pa.array(np.linspace(-3, 3, 1001, dtype=np.float32)),
-        pa.array(np.linspace(-3, 3, 1001)),
-        pa.array(np.arange(1001) % 3 == 0),
-    ],
-)
-def test_array_numpy_equals_pyarrow_to_numpy_at_any_offset(values):
-    for start, stop in ((0, len(values)), (3, 17), (13, len(values) - 5), (7, 7)):
-        part = values.slice(start, stop - start)
-        got = array_numpy(part)
-        want = part.to_numpy(zero_copy_only=False)
-        assert got.dtype == want.dtype
-        np.testing.assert_array_equal(got, want)
-
-
-def test_column_numpy_joins_chunks_and_falls_back_on_nulls():
-    table = pa.table({"a": pa.chunked_array([[1, 2], [3]]), "b": [1.0, None, 2.0]})
-    np.testing.assert_array_equal(column_numpy(table, "a"), [1, 2, 3])
-    np.testing.assert_array_equal(column_numpy(table, "b"), [1.0, np.nan, 2.0])
 
 
 def _index(root, rows):
