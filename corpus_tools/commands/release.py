@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import argparse
 import json
-from typing import Literal
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
-from corpus_tools.release.assemble import assemble_release
+from corpus_tools.release.assemble import Mode, assemble_release
 from corpus_tools.release.card import LAYOUT_COLUMNS
 from corpus_tools.release.croissant import About
 from corpus_tools.release.index import load_records, load_texts
@@ -95,9 +94,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
 
 def run(args: argparse.Namespace) -> int:
     """Run the release; print its summary."""
-    mode: Literal["release", "record", "check"] = (
-        "check" if args.check_only else "record" if args.record_only else "release"
-    )
+    mode: Mode = "check" if args.check_only else "record" if args.record_only else "release"
     if mode == "release" and not args.corpus_root:
         raise CorpusError("--corpus-root is required unless --check-only or --record-only")
     extra: dict[str, list[str]] = {}

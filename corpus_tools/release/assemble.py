@@ -53,12 +53,13 @@ import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 import pyarrow as pa
 
 from corpus_tools import __version__
 from corpus_tools.atomic import is_temp_name, remove_stale_temps, write_text_atomic
+from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.release.bag import (
     BAG_INFO_NAME,
@@ -108,6 +109,7 @@ ROOT_HASH_DEFINITION = (
 )
 
 Mode = Literal["release", "record", "check"]
+MODES: tuple[Mode, ...] = get_args(Mode)
 
 _SEMVER = re.compile(
     r"^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)"
@@ -683,8 +685,7 @@ def assemble_release(
     """
     check_name_version(name, version)
     _check_date(date)
-    if mode not in ("release", "record", "check"):
-        raise CorpusError(f"unknown mode {mode!r}: release, record or check")
+    check_option("release mode", mode, MODES)
     staging = Path(staging_dir)
     rels, stale = _staging_files(staging, remove_temps=mode != "check")
     records = list(records)

@@ -332,6 +332,8 @@ def test_failure_leaves_no_partial_release(tmp_path, monkeypatch):
 
 def test_record_and_check_modes_write_no_release(tmp_path):
     staging, records = make_staging(tmp_path)
+    with pytest.raises(CorpusError, match="release mode 'publish' is not one of release, "):
+        build(tmp_path, staging, records, mode="publish", corpus_root=None)
     with pytest.raises(CorpusError, match="no version record"):
         build(tmp_path, staging, records, mode="check", corpus_root=None)
     rec = build(tmp_path, staging, records, mode="record", corpus_root=None)
