@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import json
+import math
 from collections.abc import Sequence
 from os import PathLike
 from pathlib import Path
@@ -117,6 +118,48 @@ def read_tsv(path: str | PathLike[str], required: Sequence[str]) -> list[dict[st
 def column_of(row: dict[str, str], name: str) -> int:
     """1-based column of ``name`` in a row from :func:`read_tsv` (for error messages)."""
     return [k for k in row if k != "_line"].index(name) + 1
+
+
+def read_marker_rows(
+    path: str | PathLike[str],
+    required: Sequence[str],
+    name_column: str,
+    what: str = "position",
+) -> list[tuple[dict[str, str], str, tuple[float, float, float]]]:
+    """The rows of a table of named marker positions: each row, its name, its point.
+
+    The marker layout and the face placement share this shape: a marker name per row
+    (column ``name_column``) and a point in mm (``x_mm``, ``y_mm``, ``z_mm``). Refuses,
+    naming the file and line, an empty name, a name on two lines and a point that is not
+    three finite numbers (``what`` names it in the message).
+    """
+    path = Path(path)
+    out = []
+    seen: dict[str, str] = {}
+    for row in read_tsv(path, required):
+        where = f"line {row['_line']}"
+        name = row[name_column]
+        if not name:
+            raise CorpusError("empty marker name", path=path, item=where)
+        if name in seen:
+            raise CorpusError(
+                f"marker {name!r} listed twice (first on line {seen[name]})",
+                path=path,
+                item=where,
+            )
+        seen[name] = row["_line"]
+        try:
+            x, y, z = (float(row[c]) for c in ("x_mm", "y_mm", "z_mm"))
+        except ValueError:
+            raise CorpusError(
+                f"marker {name!r}: {what} is not numeric", path=path, item=where
+            ) from None
+        if not all(math.isfinite(c) for c in (x, y, z)):
+            raise CorpusError(
+                f"marker {name!r}: {what} is not finite", path=path, item=where
+            )
+        out.append((row, name, (x, y, z)))
+    return out
 
 
 # ------------------------------------------------------------------------------ JSON

@@ -44,7 +44,7 @@ import numpy as np
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
 from corpus_tools.session.layout import Layout
-from corpus_tools.textio import read_tsv
+from corpus_tools.textio import read_marker_rows
 
 PLACEMENT_COLUMNS = ("marker", "x_mm", "y_mm", "z_mm")
 
@@ -364,32 +364,9 @@ def write_obj(mesh: FaceMesh, path: str | Path, header: str = "") -> None:
 def read_placement(path: str | Path) -> Placement:
     """Read a placement table: ``marker``, ``x_mm``, ``y_mm``, ``z_mm`` (tab-separated)."""
     path = Path(path)
-    rows = read_tsv(path, PLACEMENT_COLUMNS)
     names: list[str] = []
     positions = []
-    seen: dict[str, str] = {}
-    for row in rows:
-        where = f"line {row['_line']}"
-        name = row["marker"]
-        if not name:
-            raise CorpusError("empty marker name", path=path, item=where)
-        if name in seen:
-            raise CorpusError(
-                f"marker {name!r} placed twice (first on line {seen[name]})",
-                path=path,
-                item=where,
-            )
-        seen[name] = row["_line"]
-        try:
-            xyz = [float(row[c]) for c in ("x_mm", "y_mm", "z_mm")]
-        except ValueError:
-            raise CorpusError(
-                f"marker {name!r}: position is not numeric", path=path, item=where
-            ) from None
-        if not all(math.isfinite(c) for c in xyz):
-            raise CorpusError(
-                f"marker {name!r}: position is not finite", path=path, item=where
-            )
+    for _row, name, xyz in read_marker_rows(path, PLACEMENT_COLUMNS, "marker"):
         names.append(name)
         positions.append(xyz)
     if not names:

@@ -21,7 +21,7 @@ import numpy as np
 
 from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
-from corpus_tools.textio import read_tsv
+from corpus_tools.textio import read_marker_rows
 
 ROLES = ("head_ref", "neck_ref", "face", "neck")
 SIDES = ("l", "r", "m")
@@ -75,21 +75,9 @@ class Layout:
 def read_layout(path: str | PathLike[str]) -> Layout:
     """Read and check a layout table; every problem names the file and line."""
     path = Path(path)
-    rows = read_tsv(path, COLUMNS)
     markers = []
-    seen: dict[str, str] = {}
-    for row in rows:
+    for row, name, xyz in read_marker_rows(path, COLUMNS, "name", "template position"):
         where = f"line {row['_line']}"
-        name = row["name"]
-        if not name:
-            raise CorpusError("empty marker name", path=path, item=where)
-        if name in seen:
-            raise CorpusError(
-                f"marker {name!r} listed twice (first on line {seen[name]})",
-                path=path,
-                item=where,
-            )
-        seen[name] = row["_line"]
         for column, allowed in (("role", ROLES), ("side", SIDES), ("region", REGIONS)):
             check_option(
                 f"marker {name!r}: {column}", row[column], allowed, path=path, item=where
@@ -103,13 +91,5 @@ def read_layout(path: str | PathLike[str]) -> Layout:
                 path=path,
                 item=where,
             )
-        try:
-            x, y, z = (float(row[c]) for c in ("x_mm", "y_mm", "z_mm"))
-        except ValueError:
-            raise CorpusError(
-                f"marker {name!r}: template position is not numeric", path=path, item=where
-            ) from None
-        markers.append(
-            Marker(name, row["region"], row["side"], row["role"], patterns, (x, y, z))
-        )
+        markers.append(Marker(name, row["region"], row["side"], row["role"], patterns, xyz))
     return Layout(path.stem, tuple(markers))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from corpus_tools.errors import CorpusError
-from corpus_tools.textio import read_tsv
+from corpus_tools.textio import read_marker_rows, read_tsv
 
 ROWS = [("a01", "w001"), ("full_t1", "full_t2")]
 
@@ -61,3 +61,23 @@ def test_directory_and_missing_file_are_refused(tmp_path):
         read_tsv(tmp_path, ("item_id",))
     with pytest.raises(CorpusError, match="file not found"):
         read_tsv(tmp_path / "none.tsv", ("item_id",))
+
+
+@pytest.mark.parametrize(
+    ("line", "message"),
+    [
+        ("\t1\t2\t3", r"line 3: empty marker name"),
+        ("jaw\t1\t2\t3", r"line 3: marker 'jaw' listed twice \(first on line 2\)"),
+        ("chin\t1\tx\t3", r"line 3: marker 'chin': template position is not numeric"),
+        ("chin\t1\tnan\t3", r"line 3: marker 'chin': template position is not finite"),
+        ("chin\t1\t2\tinf", r"line 3: marker 'chin': template position is not finite"),
+    ],
+)
+def test_marker_rows_refuse_names_and_points_with_the_line(tmp_path, line, message):
+    path = tmp_path / "layout.tsv"
+    path.write_text(f"name\tx_mm\ty_mm\tz_mm\njaw\t0.5\t-60\t47\n{line}\n", "utf-8")
+    with pytest.raises(CorpusError, match=message):
+        read_marker_rows(path, ("name", "x_mm"), "name", "template position")
+    path.write_text("name\tx_mm\ty_mm\tz_mm\njaw\t0.5\t-60\t47\n", "utf-8")
+    ((row, name, xyz),) = read_marker_rows(path, ("name",), "name")
+    assert (name, xyz, row["_line"]) == ("jaw", (0.5, -60.0, 47.0), "2")

@@ -480,7 +480,10 @@ def test_placement_reader_refuses_bad_tables(tmp_path, mesh, layout):
         "marker\tx_mm\ty_mm\tz_mm\nlip_upper_mid\t0\t-60\t47\nlip_upper_mid\t0\t-60\t47\n",
         encoding="utf-8",
     )
-    with pytest.raises(CorpusError, match=r"line 3.*placed twice"):
+    with pytest.raises(
+        CorpusError,
+        match=r"line 3: marker .lip_upper_mid. listed twice \(first on line 2\)",
+    ):
         facemesh.read_placement(p)
     p.write_text("marker\tx_mm\ty_mm\tz_mm\nlip_uper_mid\t0\t-60\t47\n", encoding="utf-8")
     with pytest.raises(CorpusError, match=r"not in layout.*lip_uper_mid"):
