@@ -216,7 +216,7 @@ def _single_blas_thread() -> None:
     the ``.glb`` bytes would depend on the machine's cores or on the job's ``threads``
     (Snakemake sets ``OMP_NUM_THREADS`` etc. to them: measured, 35 of 126 clips of a take
     differ with 2 threads, and the sample's ``w001.glb`` with ``threads: 2``), and two
-    BLAS threads on two busy cores made the job twice as slow. Parallelism comes from
+    BLAS threads on two busy cores slow the job down. Parallelism comes from
     ``--jobs`` (spawned workers inherit the setting). Without effect once numpy is
     loaded, so it runs before the command imports it.
     """

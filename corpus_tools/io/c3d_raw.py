@@ -170,8 +170,8 @@ def read_raw_header(path: Path) -> RawC3DHeader:
 # --------------------------------------------------------------------------------------
 # a numpy reader for the common case: Intel byte order, floating-point 3D data
 #
-# ezc3d builds one C++ object per point and frame (about 15x the file size in memory:
-# 1.2 GB and 7.5 s for 137 markers x 36000 frames, measured); a take read for cutting
+# ezc3d builds one C++ object per point and frame (about 15x the file size in memory;
+# figures in benchmarks/README.md); a take read for cutting
 # needs only a window of it. Vicon Nexus and our own writer produce Intel float files, so
 # those are read here with a memory map, frame windows and marker subsets, and give
 # bit-identical results to ezc3d (tested). Anything else goes through ezc3d.

@@ -124,8 +124,8 @@ def read_frame_bytes(
 
     One ``pread`` per frame with read-ahead disabled, so a cold file costs one disk page
     per frame, not the whole file. Long lists are read by 16 threads: the reads wait on
-    the disk, not the CPU, and overlapping them cut a cold 90,000-frame read from about
-    8-13 s to about 1.2 s here (no effect on a file already in the page cache).
+    the disk, not the CPU, and overlapping them shortens a cold read several times (no
+    effect on a file already in the page cache; figures in ``benchmarks/README.md``).
     """
     out = np.empty((len(frames), length), dtype=np.uint8)
     fd = os.open(path, os.O_RDONLY)

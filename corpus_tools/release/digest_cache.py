@@ -1,7 +1,7 @@
 """A cache of file SHA-256 digests keyed by what ``stat`` says, for incremental releases.
 
-Why: a release hashes every payload file (about 10 GB for one full-size session, 10-40 s
-depending on the page cache) although an incremental rebuild changes one take. The
+Why: a release hashes every payload file (about 10 GB for one full-size session)
+although an incremental rebuild changes one take. The
 release hard-links staging files into the bag, so a file that was not rewritten is the
 same inode with the same size and modification time as when it was last hashed. The cache
 maps ``(device, inode, size, mtime_ns)`` to the digest: every stage writes a new file and
