@@ -19,6 +19,7 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from corpus_tools.checks import check_option
 from corpus_tools.dataset.arrays import Audio, FaceMotion, HeadPose, Markers, Pose, Video
 from corpus_tools.errors import CorpusError
 
@@ -123,8 +124,7 @@ class Utterance:
     def video(self, source: str = "auto") -> Video:
         """The picture: ``source`` ``auto`` (MP4 proxy if present, else DV), ``mp4`` or
         ``dv``. Decoding happens when :meth:`Video.frames` is iterated."""
-        if source not in ("auto", "mp4", "dv"):
-            raise CorpusError(f"video source must be auto, mp4 or dv, got {source!r}")
+        check_option("video source", source, ("auto", "mp4", "dv"))
         mp4 = self.mp4_path
         if source == "mp4" and mp4 is None:
             raise CorpusError(

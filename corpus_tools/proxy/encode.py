@@ -33,6 +33,7 @@ from pathlib import Path
 import soundfile
 
 from corpus_tools.atomic import atomic_path
+from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.proxy.mp4 import Movie, read_tracks
 
@@ -71,8 +72,7 @@ class ProxySettings:
     audio_kbps: int = 192
 
     def __post_init__(self) -> None:
-        if self.preset not in PRESETS:
-            raise CorpusError(f"unknown x264 preset {self.preset!r}: one of {PRESETS}")
+        check_option("x264 preset", self.preset, PRESETS)
         if not 0 <= self.crf <= 51:
             raise CorpusError(f"crf {self.crf} is not in 0..51")
         if self.keyint < 1:

@@ -44,6 +44,10 @@ def test_bad_input_names_the_file_or_item(tmp_path):
     assert err.value.item == "F01-full-zz"
     with pytest.raises(CorpusError, match="markers"):
         release["F01-full-a01"].markers()
+    with pytest.raises(
+        CorpusError, match="video source 'film' is not one of auto, mp4, dv"
+    ):
+        release["F01-full-a01"].video("film")
     bad = tmp_path / "bad"
     (bad / "data").mkdir(parents=True)
     (bad / "data" / "utterances.parquet").write_bytes(b"not parquet")

@@ -141,7 +141,7 @@ def test_a_mono_or_44k_wav_is_refused_by_name(clip, tmp_path):
     soundfile.write(bad, wav[:, 0], 44100, subtype="PCM_16")
     with pytest.raises(CorpusError, match=r"mono\.wav: WAV is 44100 Hz, 1 channels"):
         encode_proxy(d / "c.dv", bad, tmp_path / "x.mp4", n_frames=N)
-    with pytest.raises(CorpusError, match="unknown x264 preset"):
+    with pytest.raises(CorpusError, match="x264 preset 'warp' is not one of ultrafast, "):
         ProxySettings(preset="warp")
 
 
