@@ -8,7 +8,12 @@ import sys
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
-from corpus_tools.session.probe import DEFAULT_LAYOUT, probe_file, probe_take
+from corpus_tools.session.probe import (
+    DEFAULT_LAYOUT,
+    describe_break,
+    probe_file,
+    probe_take,
+)
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -57,6 +62,13 @@ def run(args: argparse.Namespace) -> int:
             dat=args.dat,
             pattern=args.pattern,
             layout=args.layout,
+        )
+    dv_doc = result.get("dv", result)
+    for brk in dv_doc.get("breaks", ()):
+        print(
+            f"corpus-tools probe: warning: {dv_doc['path']}: {describe_break(brk)}; the "
+            "take is synced and cut as its timecode runs",
+            file=sys.stderr,
         )
     text = json.dumps(result, indent=1, sort_keys=False) + "\n"
     if args.out:

@@ -5,12 +5,17 @@ and ``--figure``, writes it and its QC figure atomically. A fit the data cannot 
 (the tape does not contain the take, too few confident windows, a residual above
 ``--max-residual-ms``) is refused with exit status 2 and a message naming take and tape;
 nothing is written then.
+
+A DV take whose timecode breaks (frames dropped in capture, a camera restart) is synced
+as its timecode runs (:func:`corpus_tools.sync.estimate_sync_runs`); one line per run
+goes to standard error.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -18,7 +23,8 @@ import numpy as np
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
-from corpus_tools.sync import BLOCK_FRAMES, SyncParams, estimate_sync
+from corpus_tools.io.dv import TimecodeRun
+from corpus_tools.sync import BLOCK_FRAMES, SyncParams, estimate_sync, estimate_sync_runs
 
 _DEFAULTS = SyncParams()
 
@@ -97,6 +103,15 @@ def _video_blocks(path: str) -> Iterator[np.ndarray]:
     return dv.iter_dv_audio(path, BLOCK_FRAMES)
 
 
+def _timecode_runs(path: str) -> tuple[TimecodeRun, ...]:
+    """The DV file's timecode runs (one for a WAV of the camera audio)."""
+    from corpus_tools.io import dv
+
+    if Path(path).suffix.lower() == ".wav":
+        return (TimecodeRun(0, 0, 0),)
+    return dv.timecode_runs(dv.read_frame_timecodes(path))
+
+
 def run(args: argparse.Namespace) -> int:
     """Estimate, print, write."""
     try:
@@ -112,13 +127,36 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         raise CorpusError(f"bad sync parameters: {exc}") from None
     take = args.take or Path(args.dv).stem
-    result = estimate_sync(
-        _video_blocks(args.dv),
-        args.dat,
-        params=params,
-        take=take,
-        dat_name=Path(args.dat).stem,
-    )
+    runs = _timecode_runs(args.dv)
+    if len(runs) > 1:
+        from corpus_tools.io.dv import iter_dv_audio_range
+
+        result = estimate_sync_runs(
+            lambda i: iter_dv_audio_range(
+                args.dv, runs[i].dv_first_frame, runs[i].n_frames
+            ),
+            runs,
+            args.dat,
+            params=params,
+            take=take,
+            dat_name=Path(args.dat).stem,
+        )
+        for run in result.runs:
+            print(
+                f"corpus-tools sync: take {take}: timecode run {run.tc_first}-"
+                f"{run.tc_end} (DV frames from {run.dv_first_frame}): DAT offset "
+                f"{run.offset_s:.6f} s, {run.windows_used} windows, timecode off by "
+                f"{run.timecode_error_ms:.3f} ms ({result.runs_fit})",
+                file=sys.stderr,
+            )
+    else:
+        result = estimate_sync(
+            _video_blocks(args.dv),
+            args.dat,
+            params=params,
+            take=take,
+            dat_name=Path(args.dat).stem,
+        )
     text = json.dumps(result.to_json_dict(), indent=2) + "\n"
     if args.figure:
         from corpus_tools.sync.figure import save_sync_figure

@@ -61,16 +61,20 @@ __all__ = [
     "HEIGHT",
     "WIDTH",
     "DvInfo",
+    "TimecodeRun",
     "copy_byte_range",
     "cut_dv",
     "extract_dv_from_avi",
     "iter_dv_audio",
+    "iter_dv_audio_range",
     "muxer_audio_samples",
     "probe_dv",
     "read_dv_audio",
     "read_frame_audio_samples",
     "read_frame_timecodes",
     "set_frame_timecodes",
+    "timecode_runs",
+    "timecode_step",
     "write_dv",
 ]
 
@@ -176,6 +180,59 @@ def read_frame_timecodes(path: str | os.PathLike[str]) -> np.ndarray:
 def _discontinuities(tc: np.ndarray) -> tuple[int, ...]:
     step = np.diff(tc) % FRAMES_PER_DAY
     return tuple(int(k) + 1 for k in np.flatnonzero(step != 1))
+
+
+@dataclass(frozen=True)
+class TimecodeRun:
+    """A stretch of a DV file whose frames' timecodes count up by one.
+
+    Attributes
+    ----------
+    dv_first_frame
+        Index in the file of the run's first frame.
+    tc_first_frame
+        Timeline frame number (drop-frame counting) of that frame's timecode.
+    n_frames
+        Frames in the run.
+    """
+
+    dv_first_frame: int
+    tc_first_frame: int
+    n_frames: int
+
+    @property
+    def tc_end_frame(self) -> int:
+        """Timeline frame just after the run (exclusive end; may pass 24 h)."""
+        return self.tc_first_frame + self.n_frames
+
+
+def timecode_runs(tc_frames: np.ndarray) -> tuple[TimecodeRun, ...]:
+    """The contiguous stretches of a DV file's per-frame timecodes, in file order.
+
+    A new run starts wherever a frame's timecode is not the previous frame's plus one
+    (modulo 24 hours): frames dropped in capture (the timecode jumps forward), a camera
+    stopped and restarted (free-run timecode jumps forward, a new origin may jump
+    anywhere).
+    """
+    tc = np.asarray(tc_frames, dtype=np.int64)
+    if tc.size == 0:
+        return ()
+    breaks = np.flatnonzero(np.diff(tc) % FRAMES_PER_DAY != 1) + 1
+    starts = np.concatenate([[0], breaks])
+    stops = np.concatenate([breaks, [tc.size]])
+    return tuple(
+        TimecodeRun(int(a), int(tc[a]), int(b - a))
+        for a, b in zip(starts, stops, strict=True)
+    )
+
+
+def timecode_step(before: int, after: int) -> int:
+    """Signed timeline step from a frame's timecode to the next one's (1 = no break).
+
+    Wrapped into ``(-12 h, +12 h]``, so a recording across midnight steps by 1.
+    """
+    half = FRAMES_PER_DAY // 2
+    return (int(after) - int(before) + half - 1) % FRAMES_PER_DAY - half + 1
 
 
 def probe_dv(path: str | os.PathLike[str]) -> DvInfo:
@@ -409,6 +466,25 @@ def iter_dv_audio(path: str | os.PathLike[str], block_samples: int) -> Iterator[
         sent += n_out
     if held:
         yield np.concatenate(parts)
+
+
+_RANGE_CHUNK_FRAMES = 2560
+"""Frames per block of :func:`iter_dv_audio_range` (a multiple of 5: 4.1 M samples)."""
+
+
+def iter_dv_audio_range(
+    path: str | os.PathLike[str], start_frame: int, n_frames: int
+) -> Iterator[np.ndarray]:
+    """Stream the audio of frames ``[start_frame, start_frame + n_frames)`` in blocks.
+
+    The blocks (int16 (k, 2), 48 kHz) concatenate to ``read_dv_audio(path,
+    start_frame, n_frames)``: blocks of 2,560 frames (a multiple of 5, so the project's
+    sample rule adds up exactly across them). For syncing one timecode run of a take
+    with bounded memory.
+    """
+    for a in range(0, int(n_frames), _RANGE_CHUNK_FRAMES):
+        n = min(_RANGE_CHUNK_FRAMES, int(n_frames) - a)
+        yield read_dv_audio(path, int(start_frame) + a, n)
 
 
 # --------------------------------------------------------------------------- cutting

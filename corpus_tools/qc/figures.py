@@ -137,6 +137,7 @@ def write_sync_table(
         "confidence (PSR)",
         "coarse PSR",
         "take length (s)",
+        "jumps and timecode breaks",
     )
     cells = [
         [
@@ -153,6 +154,7 @@ def write_sync_table(
             ("num", _fmt(r.confidence, 2)),
             ("num", _fmt(r.coarse_psr, 2)),
             ("num", _fmt(r.video_duration_s, 1)),
+            ("text", "; ".join(r.jumps) or "none"),
         ]
         for r in rows
     ]
@@ -163,7 +165,8 @@ def write_sync_table(
             f"{len(rows)} takes; drift {min(drifts):+.2f} to {max(drifts):+.2f} ppm; "
             f"largest residual {max(r.residual_rms_ms for r in rows):.4f} ms; "
             f"{sum(r.windows_rejected for r in rows)} of "
-            f"{sum(r.windows_used + r.windows_rejected for r in rows)} windows rejected."
+            f"{sum(r.windows_used + r.windows_rejected for r in rows)} windows rejected; "
+            f"{sum(len(r.jumps) for r in rows)} jumps and timecode breaks."
         )
     else:
         summary = "No takes."
@@ -171,7 +174,9 @@ def write_sync_table(
         "Fit t_dat = offset + (1 + drift) t_video per take. SE: standard error of the "
         "fit. Drift over take: how far the DAT clock walks against the video over the "
         "take. Confidence: median peak-to-sidelobe ratio (PSR) of the used windows; "
-        "coarse PSR: the check of the take's position on the tape. Rows with more "
+        "coarse PSR: the check of the take's position on the tape. Jumps: where the "
+        "lag line steps (a DAT dropout or deck pause; a DV timecode break, the take "
+        "synced as its timecode runs); a cut across one is refused. Rows with more "
         "windows rejected than used are tinted."
     )
     write_text_atomic(path, _page(title, summary, header, cells, warn, note))

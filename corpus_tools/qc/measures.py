@@ -108,6 +108,10 @@ class SyncRow:
         Peak-to-sidelobe ratio of the coarse position check (None if not measured).
     video_duration_s
         Length of the take's audio, s.
+    jumps
+        One line per jump of the take's lag line, in time order (:func:`jump_lines`):
+        DAT jumps (a dropout, a pause of the deck) and DV timecode breaks; empty for a
+        continuous take.
     """
 
     take: str
@@ -122,6 +126,7 @@ class SyncRow:
     confidence: float
     coarse_psr: float | None
     video_duration_s: float
+    jumps: tuple[str, ...] = ()
 
     @property
     def drift_over_take_ms(self) -> float:
@@ -152,6 +157,37 @@ def _count(value: Any, key: str, path: Any, item: str | None = None) -> int:
             f"{key} must be a count (integer >= 0), got {value!r}", path=path, item=item
         )
     return value
+
+
+def jump_lines(data: dict[str, Any], path: Any) -> tuple[str, ...]:
+    """The jumps of a sync result (``jumps``, ``runs``) as one line each, in time order.
+
+    A DAT jump: ``DAT +50.00 ms at 3.4700 s (+-0.02 ms)`` (size, video time, the
+    interval it is known to lie in). A timecode break: ``timecode break at DV frame 104
+    (01:28:28;08), tape +333.68 ms, timecode off by 0.00 ms`` (the run after it, the
+    lag line's step there, and how far the run lies from where the timecode puts it).
+    """
+    jumps = data.get("jumps") or []
+    runs = {int(r["dv_first_frame"]): r for r in data.get("runs") or []}
+    if not isinstance(jumps, list):
+        raise CorpusError("jumps must be a list", path=path)
+    out = []
+    for j in jumps:
+        t = _number(j.get("t_video_s"), "jumps: t_video_s", path)
+        size_ms = _number(j.get("size_s"), "jumps: size_s", path) * 1e3
+        if j.get("cause") == "timecode":
+            frame = round(t * 30000 / 1001)
+            run = runs.get(frame, {})
+            error = run.get("timecode_error_ms")
+            out.append(
+                f"timecode break at DV frame {frame} ({run.get('tc_first', '?')}), tape "
+                f"{size_ms:+.2f} ms"
+                + ("" if error is None else f", timecode off by {float(error):.2f} ms")
+            )
+        else:
+            within = _number(j.get("located_within_s"), "jumps: located_within_s", path)
+            out.append(f"DAT {size_ms:+.2f} ms at {t:.4f} s (+-{within * 1e3:.2f} ms)")
+    return tuple(out)
 
 
 def load_sync_rows(paths: Iterable[str | os.PathLike[str]]) -> list[SyncRow]:
@@ -186,6 +222,7 @@ def load_sync_rows(paths: Iterable[str | os.PathLike[str]]) -> list[SyncRow]:
                 windows_used=_count(data["windows_used"], "windows_used", path),
                 windows_rejected=_count(data["windows_rejected"], "windows_rejected", path),
                 coarse_psr=None if coarse is None else _number(coarse, "coarse_psr", path),
+                jumps=jump_lines(data, path),
                 **numbers,
             )
         )

@@ -213,21 +213,75 @@ def _check_probe(
             )
 
 
+def _break_text(dv: Mapping[str, Any], i: int) -> str:
+    """The timecode break between runs ``i - 1`` and ``i`` of a probed DV take."""
+    before, after = dv["runs"][i - 1], dv["runs"][i]
+    last = format_timecode(before["tc_first_frame"] + before["n_frames"] - 1)
+    return (
+        f"the timecode break {last} -> {format_timecode(after['tc_first_frame'])} "
+        f"before DV frame {after['dv_first_frame']} of {dv['path']}"
+    )
+
+
 def _dv_first_frame(cut: Cut, dv: dict[str, Any], where: str, cuts_path: Path) -> int:
-    """Index in the DV file of the frame with timecode ``tc_in``; all frames in one run."""
-    for run in dv["runs"]:
-        first, n = run["tc_first_frame"], run["n_frames"]
-        if first <= cut.tc_in_frame < first + n:
-            if cut.tc_out_frame > first + n:
-                raise CorpusError(
-                    f"cut [{cut.tc_in}, {cut.tc_out}) runs past the end of its DV take "
-                    f"{dv['path']} at {format_timecode(first + n)}"
-                    + (" (a timecode break)" if len(dv["runs"]) > 1 else ""),
-                    path=cuts_path,
-                    item=where,
-                )
-            return run["dv_first_frame"] + cut.tc_in_frame - first
-    spans = ", ".join(f"[{r['tc_first']}, {r['tc_end']})" for r in dv["runs"])
+    """Index in the DV file of the frame with timecode ``tc_in``; all frames in one run.
+
+    The take's frames are found through their own timecodes (the probe's runs), never
+    by counting frames from the take's start. Refused, naming the item, the break's
+    timecodes and the file: a cut across a timecode break (its frames are not one
+    recording), a cut inside the frames a break skips, and a ``tc_in`` that two runs
+    both carry (the timecode restarted: the label is ambiguous).
+    """
+    runs = dv["runs"]
+    holding = [
+        i
+        for i, r in enumerate(runs)
+        if r["tc_first_frame"] <= cut.tc_in_frame < r["tc_first_frame"] + r["n_frames"]
+    ]
+    if len(holding) > 1:
+        at = ", ".join(
+            str(runs[i]["dv_first_frame"] + cut.tc_in_frame - runs[i]["tc_first_frame"])
+            for i in holding
+        )
+        raise CorpusError(
+            f"cut [{cut.tc_in}, {cut.tc_out}): timecode {cut.tc_in} occurs "
+            f"{len(holding)} times in its DV take {dv['path']} (DV frames {at}: the "
+            "timecode restarts), so the cut list cannot say which is meant",
+            path=cuts_path,
+            item=where,
+        )
+    if holding:
+        i = holding[0]
+        first, n = runs[i]["tc_first_frame"], runs[i]["n_frames"]
+        if cut.tc_out_frame <= first + n:
+            return int(runs[i]["dv_first_frame"] + cut.tc_in_frame - first)
+        if i + 1 < len(runs):
+            raise CorpusError(
+                f"cut [{cut.tc_in}, {cut.tc_out}) spans {_break_text(dv, i + 1)}: its "
+                "frames are not one recording; cut it on one side of the break",
+                path=cuts_path,
+                item=where,
+            )
+        raise CorpusError(
+            f"cut [{cut.tc_in}, {cut.tc_out}) runs past the end of its DV take "
+            f"{dv['path']} at {format_timecode(first + n)}",
+            path=cuts_path,
+            item=where,
+        )
+    for i in range(1, len(runs)):
+        prev, run = runs[i - 1], runs[i]
+        gap_lo = prev["tc_first_frame"] + prev["n_frames"]
+        if gap_lo <= cut.tc_in_frame < run["tc_first_frame"]:
+            inside = cut.tc_out_frame <= run["tc_first_frame"]
+            raise CorpusError(
+                f"cut [{cut.tc_in}, {cut.tc_out}) "
+                + ("lies in the frames missing at " if inside else "spans ")
+                + _break_text(dv, i)
+                + ("" if inside else ": its frames are not one recording"),
+                path=cuts_path,
+                item=where,
+            )
+    spans = ", ".join(f"[{r['tc_first']}, {r['tc_end']})" for r in runs)
     raise CorpusError(
         f"cut [{cut.tc_in}, {cut.tc_out}) is outside its DV take {dv['path']}, "
         f"which covers {spans}",

@@ -15,25 +15,38 @@ name before the format reader sees it.
 The take probe's JSON (``probe_take``) is what :mod:`corpus_tools.segment.plan` reads:
 besides the readers' fields it lists the DV take's contiguous timecode ``runs`` (a take
 with a timecode break has several), so a cut is mapped to DV frames through the frames' own
-timecodes.
+timecodes, and every ``break`` between them (the DV frame after it, the timecodes either
+side, forward jump or restart; the probe command logs one line per break).
+
+Timecode breaks and the C3D trial: a C3D carries one start timecode and counts its frames
+from it (4 per video frame, genlocked), so it cannot show a break of its own; what is
+checked is where its timecode puts it against each DV run: every run records how many
+timeline frames it shares with the trial (``c3d_overlap_frames``), at least one run must
+share some, and the plan refuses a cut whose ``[tc_in, tc_out)`` the trial does not cover.
+Frames dropped from the DV capture leave the trial's mocap continuous across the gap; a
+run whose timecode restarted on a new origin lies, by its labels, outside a trial recorded
+on the shared generator's timecode, and its cuts are refused as outside the trial.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
+from collections.abc import Mapping
 from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.io.c3d import probe_c3d
-from corpus_tools.io.dv import probe_dv, read_frame_timecodes
+from corpus_tools.io.dv import probe_dv, read_frame_timecodes, timecode_step
+from corpus_tools.io.dv import timecode_runs as dv_timecode_runs
 from corpus_tools.io.wav import probe_wav
 from corpus_tools.session.layout import PATTERNS, Layout, read_layout
-from corpus_tools.timecode import FRAMES_PER_DAY, format_timecode
+from corpus_tools.timecode import format_timecode
 
 DEFAULT_LAYOUT = Path("config/layouts/atr137.tsv")
 """Layout used when none is given (relative to the working directory)."""
@@ -101,6 +114,8 @@ def check_kind(path: str | os.PathLike[str], expected: str | None = None) -> str
         Missing file, unknown extension with unrecognised content, or content that is not
         what the extension (or ``expected``) says.
     """
+    if expected is not None:
+        check_option("kind of raw file", expected, tuple(KINDS.values()))
     p = Path(path)
     if not p.is_file():
         raise CorpusError("file not found" if not p.exists() else "not a file", path=p)
@@ -108,7 +123,7 @@ def check_kind(path: str | os.PathLike[str], expected: str | None = None) -> str
     want = expected or by_ext
     found = sniff_kind(p)
     if want is None:
-        if found in KINDS.values():
+        if found is not None and found in KINDS.values():
             return found
         raise CorpusError(
             f"unknown kind of file: extension {p.suffix!r} is none of "
@@ -154,35 +169,85 @@ def timecode_runs(tc_frames: np.ndarray) -> list[dict[str, int]]:
     -------
     list of dict
         ``dv_first_frame`` (index in the file), ``tc_first_frame`` (timeline frame
-        number), ``n_frames``; a new run starts wherever a frame's timecode is not the
-        previous one plus one (modulo 24 hours).
+        number), ``n_frames``: :func:`corpus_tools.io.dv.timecode_runs` as dicts; a new
+        run starts wherever a frame's timecode is not the previous one plus one (modulo
+        24 hours).
     """
-    tc = np.asarray(tc_frames, dtype=np.int64)
-    if tc.size == 0:
-        return []
-    breaks = np.flatnonzero(np.diff(tc) % FRAMES_PER_DAY != 1) + 1
-    starts = np.concatenate([[0], breaks])
-    stops = np.concatenate([breaks, [tc.size]])
     return [
-        {"dv_first_frame": int(a), "tc_first_frame": int(tc[a]), "n_frames": int(b - a)}
-        for a, b in zip(starts, stops, strict=True)
+        {
+            "dv_first_frame": r.dv_first_frame,
+            "tc_first_frame": r.tc_first_frame,
+            "n_frames": r.n_frames,
+        }
+        for r in dv_timecode_runs(tc_frames)
     ]
 
 
+def timecode_breaks(tc_frames: np.ndarray) -> list[dict[str, Any]]:
+    """Every discontinuity of a DV file's per-frame timecodes, in file order.
+
+    Returns
+    -------
+    list of dict
+        ``dv_frame`` (index of the first frame after the break), ``tc_before`` and
+        ``tc_after`` (labels of the frames either side), ``tc_step_frames`` (signed
+        timeline step between them, :func:`corpus_tools.io.dv.timecode_step`: 1 would be
+        no break) and ``kind``: ``"forward"`` (the timecode skips ``tc_step_frames - 1``
+        frames: frames dropped in capture, or a camera stopped on free-run timecode) or
+        ``"restart"`` (it goes back or stands still: a new timecode origin).
+    """
+    tc = np.asarray(tc_frames, dtype=np.int64)
+    out = []
+    for run in dv_timecode_runs(tc)[1:]:
+        k = run.dv_first_frame
+        step = timecode_step(int(tc[k - 1]), int(tc[k]))
+        out.append(
+            {
+                "dv_frame": k,
+                "tc_before": format_timecode(int(tc[k - 1])),
+                "tc_after": format_timecode(int(tc[k])),
+                "tc_step_frames": step,
+                "kind": "forward" if step > 1 else "restart",
+            }
+        )
+    return out
+
+
+def describe_break(brk: Mapping[str, Any]) -> str:
+    """One line for a timecode break of :func:`timecode_breaks` (for logs and errors)."""
+    what = (
+        f"{brk['tc_step_frames'] - 1} frame(s) missing"
+        if brk["kind"] == "forward"
+        else "the timecode restarts"
+    )
+    return (
+        f"timecode break before DV frame {brk['dv_frame']}: {brk['tc_before']} -> "
+        f"{brk['tc_after']} ({what})"
+    )
+
+
 def probe_dv_json(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """:func:`probe_dv` as a JSON-ready dict, plus ``frame_rate_hz``, ``duration_s`` and
-    the contiguous timecode ``runs`` (:func:`timecode_runs`, with labels)."""
+    """:func:`probe_dv` as a JSON-ready dict, plus ``frame_rate_hz``, ``duration_s``, the
+    contiguous timecode ``runs`` (:func:`timecode_runs`, with labels) and the timecode
+    ``breaks`` between them (:func:`timecode_breaks`; empty for a continuous take)."""
     check_kind(path, "dv")
     info = probe_dv(path)
     out = _jsonable(dataclasses.asdict(info))
     out["path"] = os.fspath(path)
     out["frame_rate_hz"] = float(info.frame_rate)
     out["duration_s"] = info.duration_s
-    runs = timecode_runs(read_frame_timecodes(path))
-    for run in runs:
-        run["tc_first"] = format_timecode(run["tc_first_frame"])
-        run["tc_end"] = format_timecode(run["tc_first_frame"] + run["n_frames"])
+    tc = read_frame_timecodes(path)
+    runs: list[dict[str, Any]] = []
+    for run in timecode_runs(tc):
+        runs.append(
+            {
+                **run,
+                "tc_first": format_timecode(run["tc_first_frame"]),
+                "tc_end": format_timecode(run["tc_first_frame"] + run["n_frames"]),
+            }
+        )
     out["runs"] = runs
+    out["breaks"] = timecode_breaks(tc)
     return out
 
 
@@ -274,8 +339,7 @@ def probe_take(
         Any refusal of the file probes; DV audio other than 48 kHz 16-bit stereo; a C3D
         trial that does not overlap the DV take on the timeline.
     """
-    if pattern not in PATTERNS:
-        raise CorpusError(f"unknown pattern {pattern!r}; expected one of {PATTERNS}")
+    check_option("pattern", pattern, PATTERNS)
     dv_info = probe_dv_json(dv)
     audio = (dv_info["audio_rate_hz"], dv_info["audio_channels"], dv_info["audio_bits"])
     if audio != DV_AUDIO:
@@ -292,7 +356,11 @@ def probe_take(
     dv_start = min(r["tc_first_frame"] for r in dv_info["runs"])
     mo_first, mo_end = c3d_info["first_full_tc_frame"], c3d_info["end_tc_frame"]
     lo, hi = max(dv_start, mo_first), min(dv_end, mo_end)
-    if hi <= lo:
+    for run in dv_info["runs"]:
+        a = max(run["tc_first_frame"], mo_first)
+        b = min(run["tc_first_frame"] + run["n_frames"], mo_end)
+        run["c3d_overlap_frames"] = max(0, b - a)
+    if hi <= lo or not any(r["c3d_overlap_frames"] for r in dv_info["runs"]):
         raise CorpusError(
             f"the C3D trial [{format_timecode(mo_first)}, {format_timecode(mo_end)}) does "
             f"not overlap the DV take {dv} [{format_timecode(dv_first)}, "

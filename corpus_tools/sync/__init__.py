@@ -4,7 +4,8 @@ Read first: :func:`estimate_sync` (its docstring has the method and references).
 parts are private modules, one concept each: ``_params`` (parameters, result, refusal),
 ``_audio`` (sources), ``_stream`` (streaming filters), ``_gcc`` (GCC-PHAT),
 ``_coarse`` (coarse tape search), ``_fit`` (robust fit, joint tape fit), ``_jumps``
-(piecewise sync of a lag line that jumps) and ``_driver``.
+(piecewise sync of a lag line that jumps), ``_driver``, and ``_runs``
+(:func:`estimate_sync_runs`: a take whose DV timecode breaks, synced as its runs).
 ``figure`` draws the lag line for the QC report (imports matplotlib: not imported here).
 """
 
@@ -13,19 +14,23 @@ from corpus_tools.sync._driver import estimate_sync
 from corpus_tools.sync._fit import fit_tape_drift
 from corpus_tools.sync._params import (
     BLOCK_FRAMES,
+    RunSync,
     SyncParams,
     SyncRefusedError,
     SyncResult,
 )
+from corpus_tools.sync._runs import estimate_sync_runs
 
 __all__ = [
     "BLOCK_FRAMES",
     "ArrayAudio",
     "AudioSource",
+    "RunSync",
     "SyncParams",
     "SyncRefusedError",
     "SyncResult",
     "WavAudio",
     "estimate_sync",
+    "estimate_sync_runs",
     "fit_tape_drift",
 ]

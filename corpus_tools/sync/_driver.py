@@ -10,6 +10,7 @@ import os
 from collections.abc import Iterable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -170,17 +171,32 @@ def estimate_sync(
     (``shared/reference/atr-2004-av-corpus-paper.txt``).
     """
     params = params or SyncParams()
+    source, dat_name = _open_tape(dat, rate_hz, params, dat_name)
+    video = _read_video(video_audio, rate_hz, params)
+    _check_windows(video, rate_hz, params, take, dat_name)
+    dd = _source_envelope(source, rate_hz, params)
+    return _sync_with_retry(video, dd, source, rate_hz, params, take, dat_name)
+
+
+def _open_tape(
+    dat: np.ndarray | str | os.PathLike[str] | AudioSource,
+    rate_hz: int,
+    params: SyncParams,
+    dat_name: str | None,
+) -> tuple[AudioSource, str]:
+    """The tape as an :class:`AudioSource` and its name (a WAV path's stem, or "dat")."""
     if rate_hz % params.coarse_rate_hz:
         raise ValueError(f"coarse_rate_hz {params.coarse_rate_hz} must divide {rate_hz}")
     if isinstance(dat, str | os.PathLike):
-        dat_name = dat_name or Path(dat).stem
-        source: AudioSource = WavAudio.open(dat)
-    elif isinstance(dat, np.ndarray):
-        source = ArrayAudio(dat)
-    else:
-        source = dat
-    dat_name = dat_name or "dat"
-    video = _read_video(video_audio, rate_hz, params)
+        return WavAudio.open(dat), dat_name or Path(dat).stem
+    if isinstance(dat, np.ndarray):
+        return ArrayAudio(dat), dat_name or "dat"
+    return dat, dat_name or "dat"
+
+
+def _check_windows(
+    video: _Video, rate_hz: int, params: SyncParams, take: str, dat_name: str
+) -> None:
     if not video.windows:
         raise _refuse(
             f"take too short for one {params.window_s} s window "
@@ -188,7 +204,18 @@ def estimate_sync(
             take,
             dat_name,
         )
-    dd = _source_envelope(source, rate_hz, params)
+
+
+def _sync_with_retry(
+    video: _Video,
+    dd: np.ndarray,
+    source: AudioSource,
+    rate_hz: int,
+    params: SyncParams,
+    take: str,
+    dat_name: str,
+) -> SyncResult:
+    """:func:`_sync`, and again with a room tail when the dry sync is refused for it."""
     try:
         return _sync(video, dd, source, rate_hz, params, take, dat_name)
     except SyncRefusedError as dry:
@@ -262,7 +289,7 @@ def _piecewise(
     _check_explained(coarse, lines, take, dat_name)
     ratio = 1.0 + drift
     half = params.window_s / 2
-    jumps = []
+    jumps: list[dict[str, Any]] = []
     for p_i in range(len(pieces) - 1):
         a, b = pieces[p_i], pieces[p_i + 1]
         # sound in the last window of ``a`` follows ``a``: the jump is after its start
@@ -277,6 +304,7 @@ def _piecewise(
                 "size_s": float(offsets[p_i + 1] - offsets[p_i]),
                 "offset_s": float(offsets[p_i + 1]) + ratio * params.acoustic_delay_s,
                 "offset_se_s": float(off_se[p_i + 1]),
+                "cause": "dat",
             }
         )
     duration = video.n_samples / rate_hz
@@ -291,30 +319,11 @@ def _piecewise(
             dat_name,
             retry=False,
         )
-    psr = np.array([w.psr for w in wl])
-    return SyncResult(
-        take=take,
-        dat=dat_name,
-        offset_s=lines[0].offset + ratio * params.acoustic_delay_s,
-        drift_ppm=drift * 1e6,
-        offset_se_s=float(off_se[0]),
-        drift_se_ppm=float(drift_se) * 1e6,
-        residual_rms_ms=rms * 1e3,
-        windows_used=int(used.sum()),
-        windows_rejected=len(wl) - int(used.sum()),
-        confidence=float(np.median(psr[used])),
-        coarse_psr=coarse.psr,
-        coarse_lag_s=float(start.offset),
-        window_times_s=tuple(float(w.t_s) for w in wl),
-        window_lags_s=tuple(float(w.lag_s) for w in wl),
-        window_psr=tuple(float(p) for p in psr),
-        window_used=tuple(bool(u) for u in used),
-        video_duration_s=duration,
-        dat_duration_s=dat_duration,
-        acoustic_delay_s=params.acoustic_delay_s,
-        polarity=polarity,
-        jumps=tuple(jumps),
-    )
+    return _result(
+        _Model(lines[0].offset, drift), float(off_se[0]), float(drift_se), rms, used,
+        wl, coarse, start, duration, dat_duration, params, polarity, take, dat_name,
+        tuple(jumps),
+    )  # fmt: skip
 
 
 def _check_explained(
@@ -427,17 +436,43 @@ def _sync(
             dat_name,
             retry=False,
         )
-    used = fit.used
+    return _result(
+        model, fit.offset_se, fit.drift_se, fit.rms, fit.used, wl, coarse, start,
+        duration, dat_duration, params, polarity, take, dat_name,
+    )  # fmt: skip
+
+
+def _result(
+    line: _Model,
+    offset_se: float,
+    drift_se: float,
+    rms: float,
+    used: np.ndarray,
+    wl: list[_WindowLag],
+    coarse: _Coarse,
+    start: _Model,
+    duration: float,
+    dat_duration: float,
+    params: SyncParams,
+    polarity: int,
+    take: str,
+    dat_name: str,
+    jumps: tuple[dict[str, Any], ...] = (),
+) -> SyncResult:
+    """The :class:`SyncResult` of a fitted (first-segment) line and its windows.
+
+    ``line`` is in measured camera lags; the reported offset refers to the picture
+    (the acoustic delay added at the line's rate).
+    """
     psr = np.array([w.psr for w in wl])
-    ratio = 1.0 + model.drift
     return SyncResult(
         take=take,
         dat=dat_name,
-        offset_s=model.offset + ratio * params.acoustic_delay_s,
-        drift_ppm=model.drift * 1e6,
-        offset_se_s=fit.offset_se,
-        drift_se_ppm=fit.drift_se * 1e6,
-        residual_rms_ms=fit.rms * 1e3,
+        offset_s=line.offset + (1.0 + line.drift) * params.acoustic_delay_s,
+        drift_ppm=line.drift * 1e6,
+        offset_se_s=offset_se,
+        drift_se_ppm=drift_se * 1e6,
+        residual_rms_ms=rms * 1e3,
         windows_used=int(used.sum()),
         windows_rejected=len(wl) - int(used.sum()),
         confidence=float(np.median(psr[used])),
@@ -451,4 +486,5 @@ def _sync(
         dat_duration_s=dat_duration,
         acoustic_delay_s=params.acoustic_delay_s,
         polarity=polarity,
+        jumps=jumps,
     )

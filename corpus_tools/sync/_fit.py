@@ -136,6 +136,26 @@ def _check_fit(
     return fit
 
 
+def _group_fit(
+    t: np.ndarray, y: np.ndarray, group: np.ndarray, n_groups: int, inflate: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lines of one slope and an intercept per group: ``(coef, cov, resid)``.
+
+    Least squares of ``y = coef[group] + coef[n_groups] * t``; the covariance is the
+    residual scatter's, inflated by ``inflate`` (overlapping windows) and widened for
+    the degrees of freedom (Student's t, :func:`_small_sample_factor`).
+    """
+    x = np.zeros((t.shape[0], n_groups + 1))
+    x[np.arange(t.shape[0]), group] = 1.0
+    x[:, n_groups] = t
+    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
+    resid = y - x @ coef
+    dof = max(1, t.shape[0] - n_groups - 1)
+    sigma2 = float(np.sum(resid**2) / dof)
+    cov = sigma2 * np.linalg.inv(x.T @ x) * inflate * _small_sample_factor(dof) ** 2
+    return coef, cov, resid
+
+
 def fit_tape_drift(
     results: Sequence[SyncResult], params: SyncParams | None = None
 ) -> tuple[SyncResult, ...]:
@@ -175,23 +195,14 @@ def fit_tape_drift(
                 rows_t.append(ti)
                 rows_y.append(yi)
                 rows_k.append(k)
-    t = np.array(rows_t)
-    y = np.array(rows_y)
     kk = np.array(rows_k)
-    x = np.zeros((t.shape[0], n_take + 1))
-    x[np.arange(t.shape[0]), kk] = 1.0
-    x[:, n_take] = t
-    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
-    resid = y - x @ coef
-    dof = max(1, t.shape[0] - n_take - 1)
-    sigma2 = float(np.sum(resid**2) / dof)
     hops = [
         float(np.median(np.diff(r.window_times_s)))
         for r in results
         if len(r.window_times_s) > 1
     ]
     inflate = max([1.0] + [params.window_s / h for h in hops if h > 0])
-    cov = sigma2 * np.linalg.inv(x.T @ x) * inflate * _small_sample_factor(dof) ** 2
+    coef, cov, resid = _group_fit(np.array(rows_t), np.array(rows_y), kk, n_take, inflate)
     drift = float(coef[n_take])
     out = []
     for k, r in enumerate(results):

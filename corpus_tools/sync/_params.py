@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import Any
 
 import numpy as np
 
@@ -138,6 +139,40 @@ class SyncParams:
 
 
 @dataclass(frozen=True)
+class RunSync:
+    """One timecode run of a take in its :class:`SyncResult` (units in the names).
+
+    Attributes
+    ----------
+    dv_first_frame, n_frames
+        Where the run lies in the DV file (frame index, frames).
+    tc_first, tc_end
+        Its timecode labels (``tc_end`` exclusive).
+    t_video_s
+        DV-file time of its first frame (``dv_first_frame * 1001 / 30000``).
+    offset_s, offset_se_s
+        DAT time of its first frame (picture instant) and its standard error.
+    windows_used
+        Windows of the run in the fit.
+    timecode_error_ms
+        DAT position of the run's start minus the one the previous run's line, carried
+        across the break by the timecode, gives it (ms; 0 for the first run). Near 0
+        when the timecode kept real time over the break (frames dropped in capture,
+        free-run timecode); anything else when it restarted on a new origin.
+    """
+
+    dv_first_frame: int
+    n_frames: int
+    tc_first: str
+    tc_end: str
+    t_video_s: float
+    offset_s: float
+    offset_se_s: float
+    windows_used: int
+    timecode_error_ms: float
+
+
+@dataclass(frozen=True)
 class SyncResult:
     """Offset and drift of a DAT tape against one take's video clock.
 
@@ -182,6 +217,13 @@ class SyncResult:
         digital silence), ``size_s`` (change of the offset), ``offset_s`` and
         ``offset_se_s`` (the offset from the jump on, same drift). ``offset_s`` above is
         the first segment's. Empty (and left out of the JSON) for a continuous take.
+        ``cause`` is ``"dat"`` for a jump of the tape, ``"timecode"`` for a DV
+        timecode break (at the first frame of the run after it, exactly).
+    runs, runs_fit
+        A take with DV timecode breaks: its runs (:class:`RunSync`) and how they were
+        fitted, ``"one_line"`` (the timecode kept the tape's time across the breaks)
+        or ``"run_by_run"`` (one drift, an offset per run); empty (left out of the
+        JSON) for a continuous take. See :func:`corpus_tools.sync.estimate_sync_runs`.
     """
 
     take: str
@@ -204,7 +246,9 @@ class SyncResult:
     dat_duration_s: float
     acoustic_delay_s: float = 0.0
     polarity: int = 1
-    jumps: tuple[dict[str, float], ...] = ()
+    jumps: tuple[dict[str, Any], ...] = ()
+    runs: tuple[RunSync, ...] = ()
+    runs_fit: str = ""
 
     def offset_at_s(self, t_video_s: float) -> float:
         """The offset (s) of the segment that holds video time ``t_video_s``."""
@@ -227,8 +271,9 @@ class SyncResult:
             return v
 
         d = asdict(self)
-        if not d["jumps"]:
-            del d["jumps"]  # a take without jumps: the historical layout
+        for key in ("jumps", "runs", "runs_fit"):
+            if not d[key]:
+                del d[key]  # a continuous take: the historical layout
         for k, v in d.items():
             d[k] = [clean(x) for x in v] if isinstance(v, tuple) else clean(v)
         return d

@@ -476,10 +476,24 @@ def test_a_take_with_a_timecode_break_maps_cuts_through_the_frames_own_timecodes
 
     assert _dv_first_frame(cut(108010, 108090), dv_doc, "line 2", Path("c")) == 10
     assert _dv_first_frame(cut(120005, 120050), dv_doc, "line 2", Path("c")) == 105
-    with pytest.raises(CorpusError, match=r"runs past the end .* \(a timecode break\)"):
+    brk = (
+        f"the timecode break {format_timecode(108099)} -> {format_timecode(120000)} "
+        "before DV frame 100 of dv/t.dv"
+    )
+    with pytest.raises(CorpusError, match=f"spans {brk}: its frames are not one"):
         _dv_first_frame(cut(108090, 108110), dv_doc, "line 2", Path("c"))
-    with pytest.raises(CorpusError, match=r"outside its DV take dv/t.dv, which covers"):
+    with pytest.raises(
+        CorpusError, match=f"^c: line 2: .* lies in the frames missing at {brk}$"
+    ):
         _dv_first_frame(cut(110000, 110010), dv_doc, "line 2", Path("c"))
+    with pytest.raises(CorpusError, match=f"spans {brk}: its frames"):
+        _dv_first_frame(cut(110000, 120010), dv_doc, "line 2", Path("c"))
+    with pytest.raises(CorpusError, match=r"outside its DV take dv/t.dv, which covers"):
+        _dv_first_frame(cut(130000, 130010), dv_doc, "line 2", Path("c"))
+    # a restart whose labels repeat: the cut list cannot say which frames are meant
+    dv_doc["runs"][1] |= {"tc_first_frame": 108050, "tc_first": format_timecode(108050)}
+    with pytest.raises(CorpusError, match=r"occurs 2 times .*\(DV frames 60, 110: the"):
+        _dv_first_frame(cut(108060, 108070), dv_doc, "line 2", Path("c"))
 
 
 def test_coverage_table_is_read_back(tmp_path: Path) -> None:

@@ -99,8 +99,10 @@ def test_take_probe_reports_the_files_and_their_overlap(raw):
             "n_frames": N_FRAMES,
             "tc_first": DV_START,
             "tc_end": format_timecode(first + N_FRAMES),
+            "c3d_overlap_frames": N_FRAMES,  # the C3D covers the whole DV run
         }
     ]
+    assert doc["dv"]["breaks"] == []
     c3d = doc["c3d"]
     assert c3d["start_tc_frame"] == first - PRE_FRAMES
     assert c3d["subframes_per_frame"] == 4 and c3d["rate_hz"] == 120.0
