@@ -143,13 +143,16 @@ def run_snakemake(workdir: Path, *args: str, timeout: float = 1200):
 
 
 @pytest.fixture(scope="session")
-def sample_build(tmp_path_factory) -> Path:
+def sample_build(tmp_path_factory, request) -> Path:
     """``snakemake -c2`` on the default config in a scratch copy, once per test run.
 
     The end-to-end tests, the loader's and the viewer's all read this one build (its
     ``corpus/<name>-<version>`` release); building it per module would cost minutes
     each. The committed record is kept out of the copy's ``manifests/`` so that the
-    release writes a fresh one to compare.
+    release writes a fresh one to compare. The raw session is a copy of
+    :func:`sample_session` (the generator with the sample rule's seed, items and
+    patterns), so the suite generates it once; the workflow's own ``sample`` rule, from
+    a fresh clone, is built by ``tests/workflow/test_kill.py``.
 
     ``CORPUS_SAMPLE_BUILD=DIR`` uses an existing build there instead (a worktree after
     ``snakemake -c2``) for a quick run of the tests that only read the release; the
@@ -169,6 +172,9 @@ def sample_build(tmp_path_factory) -> Path:
     committed = work / "manifests" / release
     if committed.exists():
         shutil.rmtree(committed)
+    speaker = yaml.safe_load((work / "config/speakers/SAMPLE.yaml").read_text())
+    raw = request.getfixturevalue("sample_session")  # not needed with CORPUS_SAMPLE_BUILD
+    shutil.copytree(raw, work / speaker["raw"])  # a copy: the e2e tests edit its cuts
     result = run_snakemake(work, "-c2")
     assert result.returncode == 0, result.stderr[-4000:]
     return work
