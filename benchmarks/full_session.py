@@ -472,6 +472,15 @@ def _family(rel: Path) -> str:
     return parts[2]  # <speaker>/<pattern>/<family>/<take>.tsv
 
 
+def _output_bytes(path: Path) -> int:
+    """Size of a declared output: a file, or the files of a ``directory()`` output."""
+    if path.is_file():
+        return path.stat().st_size
+    if path.is_dir():
+        return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+    return 0
+
+
 def rule_family(rule: str) -> str:
     """A rule's family: its name without the ``_<speaker>_<pattern>_<take>`` of a take rule.
 
@@ -531,9 +540,7 @@ def read_benchmarks(
         block = by_bench.get(str(path.relative_to(wf)))
         declared = None
         if block is not None:
-            declared = sum(
-                (wf / out).stat().st_size for out in block["output"] if (wf / out).is_file()
-            )
+            declared = sum(_output_bytes(wf / out) for out in block["output"])
         jobs.append(
             {
                 "job": str(rel.with_suffix("")),

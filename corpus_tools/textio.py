@@ -211,3 +211,28 @@ def read_records(path: str | PathLike[str]) -> list[dict[str, Any]]:
                 "record has no string 'utterance_id'", path=path, item=f"entry {i}"
             )
     return data
+
+
+def record_items(path: str | PathLike[str]) -> list[str]:
+    """The ``item_id`` of every entry of a record file, in file order (once each).
+
+    A take job that reads the previous stage's directory (``<take>/mocap/``,
+    ``<take>/markers/``) takes its utterances, and their order, from the segment record
+    instead of listing the directory. Refuses an entry without a string ``item_id`` or
+    an item listed twice.
+    """
+    items: dict[str, int] = {}
+    for i, entry in enumerate(read_records(path)):
+        item = entry.get("item_id")
+        if not isinstance(item, str) or not item:
+            raise CorpusError(
+                "record has no string 'item_id'", path=path, item=f"entry {i}"
+            )
+        if item in items:
+            raise CorpusError(
+                f"item {item!r} listed twice (first in entry {items[item]})",
+                path=path,
+                item=f"entry {i}",
+            )
+        items[item] = i
+    return list(items)

@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
+from corpus_tools.textio import record_items
 
 if TYPE_CHECKING:  # the heavy modules are imported when the command runs
     import numpy as np
@@ -77,6 +78,15 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="rest marker positions (reference JSON, Parquet or TSV); default: the "
         "placement (right only when the markers are in the template frame, as for "
         "synthetic data)",
+    )
+    parser.add_argument(
+        "--segment-records",
+        type=Path,
+        metavar="REC.json",
+        help="the take's segment record: map <markers-dir>/<item>.parquet of its items",
+    )
+    parser.add_argument(
+        "--markers-dir", type=Path, metavar="DIR", help="with --segment-records"
     )
     parser.add_argument(
         "--face-dir", type=Path, help="directory for <item>.parquet and .glb"
@@ -128,9 +138,18 @@ def run(args: argparse.Namespace) -> int:
     from corpus_tools.face import mesh as facemesh
     from corpus_tools.session.layout import read_layout
 
-    if args.markers and (args.face_dir is None or args.summary is None):
+    if (args.segment_records is None) != (args.markers_dir is None):
+        raise CorpusError("--segment-records and --markers-dir go together")
+    if args.segment_records is not None:
+        args.markers = list(args.markers) + [
+            args.markers_dir / f"{item}.parquet"
+            for item in record_items(args.segment_records)
+        ]
+    if (args.markers or args.segment_records) and (
+        args.face_dir is None or args.summary is None
+    ):
         raise CorpusError("--face-dir and --summary are required with marker files")
-    if not args.markers and args.figure is None:
+    if not args.markers and args.segment_records is None and args.figure is None:
         raise CorpusError("nothing to do: give marker files or --figure")
     if args.max_error_mm <= 0:
         raise CorpusError(f"--max-error-mm must be positive, got {args.max_error_mm}")
@@ -169,8 +188,9 @@ def run(args: argparse.Namespace) -> int:
         )
         assignment_figure(mesh, placement, assignment, layout, args.figure, title=title)
 
-    if not args.markers:
+    if not args.markers and args.segment_records is None:
         return 0
+    args.face_dir.mkdir(parents=True, exist_ok=True)
     if args.reference is not None:
         rest = facemap.read_rest_positions(args.reference, args.pattern)
     else:

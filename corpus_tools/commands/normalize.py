@@ -3,7 +3,8 @@
 One call per take: every clip (a per-utterance C3D segment) is normalized into the
 speaker's reference pose (:mod:`corpus_tools.headmotion.normalize`) and written as
 ``<markers-dir>/<item>.parquet`` and ``<headpose-dir>/<item>.parquet`` (item = the clip's
-file stem, utterance id ``<speaker>-<pattern>-<item>``); a JSON list with one summary per
+file stem, utterance id ``<speaker>-<pattern>-<item>``; the clips are files, or the items
+of the take's segment record in ``--clips-dir``); a JSON list with one summary per
 utterance goes to ``--summary``. The ``forehead`` pattern has no markers product (its
 four markers are the references): only head pose is written. Exit status 0, or 2 on bad
 input.
@@ -25,6 +26,7 @@ from corpus_tools.headmotion.normalize import (
 )
 from corpus_tools.headmotion.reference import load_reference
 from corpus_tools.session.layout import PATTERNS, read_layout
+from corpus_tools.textio import record_items
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -87,9 +89,30 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         metavar="S",
         help="Gaussian sigma of the head pose smoothing, s (0 = off; default 0.02)",
     )
-    p.add_argument("clips", nargs="+", metavar="CLIP.c3d")
+    p.add_argument(
+        "--segment-records",
+        metavar="REC.json",
+        help="the take's segment record: its items' clips <clips-dir>/<item>.c3d",
+    )
+    p.add_argument("--clips-dir", metavar="DIR", help="with --segment-records")
+    p.add_argument("clips", nargs="*", metavar="CLIP.c3d")
     p.set_defaults(func=run)
     return p
+
+
+def _clips(args: argparse.Namespace) -> list[str]:
+    """The clips given as files, or those the segment record lists in ``--clips-dir``."""
+    if (args.segment_records is None) != (args.clips_dir is None):
+        raise CorpusError("--segment-records and --clips-dir go together")
+    clips = list(args.clips)
+    if args.segment_records is not None:
+        clips += [
+            str(Path(args.clips_dir) / f"{item}.c3d")
+            for item in record_items(args.segment_records)
+        ]
+    if not clips:
+        raise CorpusError("no clips: give CLIP.c3d files or --segment-records")
+    return clips
 
 
 def run(args: argparse.Namespace) -> int:
@@ -120,11 +143,14 @@ def run(args: argparse.Namespace) -> int:
     if has_markers and not args.markers_dir:
         raise CorpusError(f"--markers-dir is required for the {args.pattern} pattern")
     items: dict[str, str] = {}
-    for clip in args.clips:
+    for clip in _clips(args):
         item = Path(clip).stem
         if item in items:
             raise CorpusError(f"item {item!r} given twice ({items[item]})", path=clip)
         items[item] = clip
+    for out_dir in (args.headpose_dir, args.markers_dir if has_markers else None):
+        if out_dir:  # made even for a take without items (a declared directory)
+            Path(out_dir).mkdir(parents=True, exist_ok=True)
     summaries = []
     started = time.perf_counter()
     for number, (item, clip) in enumerate(items.items(), start=1):

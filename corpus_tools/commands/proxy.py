@@ -28,7 +28,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--segment-records", required=True, metavar="F.json",
         help="the take's records from corpus-tools segment (items and frame counts)",
     )  # fmt: skip
-    p.add_argument("--data-dir", required=True, help="results/data/<speaker>/<pattern>")
+    p.add_argument(
+        "--data-dir",
+        required=True,
+        help="the take's directory (results/takes/<speaker>/<pattern>/<take>)",
+    )
     p.add_argument("--records", required=True, metavar="F.json", help="records to write")
     p.add_argument("--preset", default=ProxySettings.preset, choices=PRESETS)
     p.add_argument("--crf", type=int, default=ProxySettings.crf)
@@ -44,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
         preset=args.preset, crf=args.crf, keyint=args.keyint, audio_kbps=args.audio_kbps
     )
     data = Path(args.data_dir)
+    (data / "video_mp4").mkdir(parents=True, exist_ok=True)
     out = []
     for rec in load_records([args.segment_records]):
         uid = rec["utterance_id"]

@@ -77,10 +77,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--sync", required=True, nargs="+", metavar="SYNC.json")
     p.add_argument("--coverage", metavar="COVERAGE.tsv", help="from `corpus-tools plan`")
     p.add_argument(
-        "--data-dir",
+        "--takes-dir",
         required=True,
         metavar="DIR",
-        help="the pattern's products: DIR/{mocap,headpose,markers}/<item>.*",
+        help="the pattern's take directories: DIR/<take>/{mocap,headpose,markers}/<item>.*",
     )
     p.add_argument(
         "--take-summaries",
@@ -158,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
                     args.pattern,
                     take,
                     of_take,
-                    args.data_dir,
+                    Path(args.takes_dir) / take,
                     lay,
                     progress=lambda line: print(line, flush=True),
                     counter=(done, len(rows)),
@@ -167,7 +167,9 @@ def run(args: argparse.Namespace) -> int:
             done += len(of_take)
         summary = qc_summary.merge(parts)
     shown = _shown_utterance(rows, summary, args.trajectory_item)
-    data = qc.read_utterance(args.data_dir, shown, lay, has_markers=has_markers)
+    data = qc.read_utterance(
+        Path(args.takes_dir) / shown.take, shown, lay, has_markers=has_markers
+    )
     moved = qc.head_motion_mm(data.pose)
     motion = qc.relative_head_motion(data.pose, shown.utterance_id)
     traj = qc.trajectories(data, markers)

@@ -43,7 +43,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--data-dir",
         required=True,
         metavar="DIR",
-        help="the pattern's products: DIR/{mocap,headpose,markers}/<item>.*",
+        help="the take's products: DIR/{mocap,headpose,markers}/<item>.*",
     )
     p.add_argument("--out", required=True, metavar="SUMMARY.json")
     p.set_defaults(func=run)

@@ -37,7 +37,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
             "whose content differs from an existing record or release of that version."
         ),
     )
-    p.add_argument("--staging", required=True, help="staging tree (payload layout)")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--staging", help="staging tree (payload layout)")
+    source.add_argument(
+        "--take-dirs",
+        nargs="+",
+        metavar="DIR",
+        help="take directories <speaker>/<pattern>/<take>/<kind>/ (the workflow's)",
+    )
     p.add_argument(
         "--records", required=True, nargs="+", metavar="F.json",
         help="per-take JSON record files (lists of per-utterance objects)",
@@ -117,6 +124,7 @@ def run(args: argparse.Namespace) -> int:
     result = assemble_release(
         args.staging,
         load_records(args.records),
+        take_dirs=args.take_dirs or (),
         corpus_root=args.corpus_root,
         name=args.name,
         version=args.version,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
@@ -35,11 +36,18 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--take", required=True)
     parser.add_argument("--speaker", help="with --plan-take")
     parser.add_argument("--pattern", help="with --plan-take")
+    parser.add_argument(
+        "--cuts", help="with --plan-take: the cut table (default <raw-dir>/cuts.tsv)"
+    )
     parser.add_argument("--inventory", help="with --plan-take: config/inventory.tsv")
     parser.add_argument("--probe", help="with --plan-take: the take's probe JSON")
     parser.add_argument("--sync", help="with --plan-take: the take's sync JSON")
     parser.add_argument("--raw-dir", required=True, help="the pattern's raw directory")
-    parser.add_argument("--out-dir", required=True, help="data/<speaker>/<pattern>")
+    parser.add_argument(
+        "--out-dir",
+        required=True,
+        help="the take's directory: <kind>/<item>.<ext> are written under it",
+    )
     parser.add_argument("--records", required=True, help="records JSON to write")
     parser.set_defaults(func=run)
     return parser
@@ -62,13 +70,16 @@ def _plan_take(args: argparse.Namespace) -> dict:
         probes=index_by_take([args.probe], "probe", ("pattern", "dv", "c3d", "dat")),
         syncs=index_by_take([args.sync], "sync", ("offset_s", "drift_ppm")),
         only_takes={args.take},
+        cuts_path=args.cuts,
     )
     return json.loads(plan_json_text(plan))
 
 
 def run(args: argparse.Namespace) -> int:
     plan = _plan_take(args) if args.plan_take else read_plan(args.plan)
-    where = args.plan or f"{args.raw_dir}/cuts.tsv"
+    where = args.plan or args.cuts or f"{args.raw_dir}/cuts.tsv"
+    for kind in ("video", "audio", "mocap"):  # even for a take without items
+        Path(args.out_dir, kind).mkdir(parents=True, exist_ok=True)
     records = segment_take(plan, args.take, args.raw_dir, args.out_dir, plan_path=where)
     write_text_atomic(args.records, json.dumps(records, indent=1) + "\n")
     print(f"segmented {len(records)} utterance(s) of take {args.take}")

@@ -642,7 +642,8 @@ class UtteranceData:
 
 
 def utterance_paths(data_dir: str | os.PathLike[str], item_id: str) -> dict[str, Path]:
-    """Per-utterance products under ``<data_dir>`` (``results/data/<spk>/<pattern>``)."""
+    """Per-utterance products under ``<data_dir>`` (a take's directory,
+    ``results/takes/<spk>/<pattern>/<take>``, or a release's ``data/<spk>/<pattern>``)."""
     base = Path(data_dir)
     return {
         "mocap": base / "mocap" / f"{item_id}.c3d",

@@ -58,7 +58,7 @@ from typing import Any, Literal, get_args
 import pyarrow as pa
 
 from corpus_tools import __version__
-from corpus_tools.atomic import is_temp_name, remove_stale_temps, write_text_atomic
+from corpus_tools.atomic import remove_stale_temps, write_text_atomic
 from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.release.bag import (
@@ -87,17 +87,16 @@ from corpus_tools.release.manifest import (
     MANIFEST_NAME,
     FileDigest,
     ManifestDiff,
-    check_payload_path,
     diff_entries,
     format_manifest,
     hash_files,
-    list_files,
     parse_manifest,
     read_manifest,
     root_hash,
     subtree_hashes,
     subtree_of,
 )
+from corpus_tools.release.staging import Staging
 
 VERSION_RECORD_NAME = "version.json"
 """File name of the version record beside the committed manifest."""
@@ -408,42 +407,12 @@ def _description_files(
     return {CROISSANT_NAME: croissant_bytes(doc), CARD_NAME: card.encode("utf-8")}
 
 
-def _staging_files(staging: Path, *, remove_temps: bool) -> tuple[list[str], list[str]]:
-    """Payload files of staging, and the temporary files of killed writers in it.
-
-    A job killed by SIGKILL leaves its :func:`~corpus_tools.atomic.atomic_path` temporary
-    file behind (``.<name>.<random>.part``); the take job re-run by Snakemake writes the
-    real file, and the leftover is dropped here (deleted unless ``remove_temps`` is
-    false) instead of refusing the release. Any other hidden file is still refused.
-    """
-    if not staging.is_dir():
-        raise CorpusError("staging directory does not exist", path=staging)
-    rels: list[str] = []
-    stale: list[str] = []
-    for rel in list_files(staging):
-        (stale if is_temp_name(rel.rsplit("/", 1)[-1]) else rels).append(rel)
-    if remove_temps:
-        for rel in stale:
-            (staging / rel).unlink(missing_ok=True)
-    for rel in rels:
-        check_payload_path(rel, where=staging)
-    if INDEX_NAME in rels:
-        raise CorpusError(
-            f"{INDEX_NAME} at the top of staging would clash with the index the release "
-            "writes; remove it",
-            path=staging / INDEX_NAME,
-        )
-    if not rels:
-        raise CorpusError("staging directory holds no files", path=staging)
-    return rels, stale
-
-
 _CORE_PATHS = ("video_path", "audio_path", "mocap_path")
 """Path columns every utterance must have (its clips); the others must be there for all
 utterances of a speaker and pattern or for none (the forehead pattern has no face)."""
 
 
-def _check_payload_complete(table: Any, staging: Path) -> None:
+def _check_payload_complete(table: Any, staging: Staging) -> None:
     """Refuse a release with an utterance missing a file its pattern has.
 
     A per-utterance file deleted from staging after its take job ran is not rebuilt by
@@ -473,8 +442,9 @@ def _check_payload_complete(table: Any, staging: Path) -> None:
             raise CorpusError(
                 f"{row['utterance_id']} has no {sub} .{ext} file in staging (deleted after "
                 f"its take {row['take']} was built?); rebuild that take (in the "
-                "workflow: ask for the missing file as a target, with `all`)",
-                path=staging / rel,
+                "workflow: `snakemake -c2 --forcerun <stage>_<speaker>_<pattern>_<take>`"
+                " for the stage that writes it)",
+                path=staging.source_of(rel, row["take"]),
             )
 
 
@@ -522,21 +492,21 @@ def _make_readable(data_dir: Path, payload: Sequence[str]) -> None:
             path.chmod(mode | wanted)
 
 
-def _populate(staging: Path, rels: Sequence[str], data_dir: Path) -> str:
-    """Hard-link (or copy) staging files into ``data_dir``; return how."""
+def _populate(staging: Staging, data_dir: Path) -> str:
+    """Hard-link (or copy) the staging files into ``data_dir``; return how."""
     linked = copied = 0
     use_links = True
-    for rel in rels:
+    for rel, src in staging.files.items():
         dst = data_dir / rel
         dst.parent.mkdir(parents=True, exist_ok=True)
         if use_links:
             try:
-                os.link(staging / rel, dst)
+                os.link(src, dst)
                 linked += 1
                 continue
             except OSError:
                 use_links = False  # other file system, or links not allowed: copy the rest
-        shutil.copyfile(staging / rel, dst)
+        shutil.copyfile(src, dst)
         copied += 1
     return "hardlink" if not copied else "copy" if not linked else "mixed"
 
@@ -618,9 +588,10 @@ def _write_record(record_dir: Path, content: _Content) -> None:
 
 
 def assemble_release(
-    staging_dir: str | os.PathLike[str],
+    staging_dir: str | os.PathLike[str] | None,
     records: Iterable[Mapping[str, Any]],
     *,
+    take_dirs: Sequence[str | os.PathLike[str]] = (),
     corpus_root: str | os.PathLike[str] | None,
     name: str,
     version: str,
@@ -639,9 +610,14 @@ def assemble_release(
     Parameters
     ----------
     staging_dir
-        Tree laid out as the payload (``<speaker>/<pattern>/<kind>/<item>.<ext>``).
+        Tree laid out as the payload (``<speaker>/<pattern>/<kind>/<item>.<ext>``), or
+        None with ``take_dirs``.
     records
         Per-utterance partial records (:func:`corpus_tools.release.index.load_records`).
+    take_dirs
+        Instead of a staging tree: the take directories
+        ``<speaker>/<pattern>/<take>/<kind>/`` whose files make the payload
+        (:meth:`corpus_tools.release.staging.Staging.from_take_dirs`).
     corpus_root
         Where release directories live (required in ``release`` mode).
     name, version
@@ -686,12 +662,18 @@ def assemble_release(
     check_name_version(name, version)
     _check_date(date)
     check_option("release mode", mode, MODES)
-    staging = Path(staging_dir)
-    rels, stale = _staging_files(staging, remove_temps=mode != "check")
+    if (staging_dir is None) == (not take_dirs):
+        raise CorpusError("give a staging directory or take directories (one of them)")
+    staging = (
+        Staging.from_take_dirs(take_dirs, remove_temps=mode != "check")
+        if staging_dir is None
+        else Staging.from_tree(staging_dir, remove_temps=mode != "check")
+    )
+    rels, stale = list(staging.files), list(staging.stale)
     records = list(records)
     if not records:
         raise CorpusError("no utterance records given: the index would be empty")
-    table = build_utterance_index(records, data_dir=staging, texts=texts)
+    table = build_utterance_index(records, files=staging.files, texts=texts)
     _check_payload_complete(table, staging)
     release_name = f"{name}-{version}"
     record_dir = Path(manifests_dir) / release_name
@@ -706,7 +688,7 @@ def assemble_release(
     if mode != "release":
         with tempfile.TemporaryDirectory(prefix="corpus-index-") as td:
             write_index_parquet(table, Path(td) / INDEX_NAME)
-            digests = {f"data/{k}": v for k, v in cache.hash_files(staging, rels).items()}
+            digests = {f"data/{k}": cache.digest(v) for k, v in staging.files.items()}
             digests[f"data/{INDEX_NAME}"] = hash_files(td, [INDEX_NAME])[INDEX_NAME]
         content = _content(dict(sorted(digests.items())), **common)
         diff = _record_diff(record_dir, content.entries)
@@ -732,12 +714,12 @@ def assemble_release(
     root_dir = Path(corpus_root)
     root_dir.mkdir(parents=True, exist_ok=True)
     target = root_dir / release_name
-    if target.resolve().is_relative_to(staging.resolve()):
+    if staging.contains(target):
         raise CorpusError("the release directory must not lie inside staging", path=target)
     _remove_stale_temp_dirs(root_dir, release_name)
     tmp = _make_temp_dir(root_dir, release_name)
     try:
-        transfer = _populate(staging, rels, tmp / "data")
+        transfer = _populate(staging, tmp / "data")
         write_index_parquet(table, tmp / "data" / INDEX_NAME)
         _make_readable(tmp / "data", payload)
         content = _content(cache.hash_files(tmp, payload), **common)

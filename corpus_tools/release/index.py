@@ -55,7 +55,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -288,6 +288,7 @@ def build_utterance_index(
     records: Iterable[Mapping[str, Any]],
     *,
     data_dir: str | os.PathLike[str] | None = None,
+    files: Collection[str] | None = None,
     texts: Mapping[str, str] | None = None,
 ) -> pa.Table:
     """Merge per-utterance records into the index table, sorted by ``utterance_id``.
@@ -300,6 +301,10 @@ def build_utterance_index(
         The payload directory (``data/`` of the release, or the staging tree laid out the
         same way). A path column is filled only when its file exists there; with ``None``
         all path columns are null.
+    files
+        Instead of ``data_dir``: the payload paths relative to ``data/`` that exist
+        (``F01/full/video/a01.dv``; the release's staging, which may be take
+        directories).
     texts
         item_id -> prompt text; items without a text get null.
 
@@ -326,7 +331,10 @@ def build_utterance_index(
             columns[name].append(row.get(name))
         for col, sub, ext in PATH_COLUMNS:
             rel = f"{row['speaker']}/{row['pattern']}/{sub}/{row['item_id']}.{ext}"
-            exists = base is not None and (base / rel).is_file()
+            if files is not None:
+                exists = rel in files
+            else:
+                exists = base is not None and (base / rel).is_file()
             columns[col].append(rel if exists else None)
     for name in REQUIRED:
         if any(v is None for v in columns[name]):

@@ -446,6 +446,7 @@ def make_plan(
     probes: Mapping[str, tuple[dict[str, Any], str]],
     syncs: Mapping[str, tuple[dict[str, Any], str]],
     only_takes: Collection[str] | None = None,
+    cuts_path: str | os.PathLike[str] | None = None,
 ) -> Plan:
     """Validate the tables against each other and the probes, and map every cut.
 
@@ -464,6 +465,9 @@ def make_plan(
     only_takes
         Map only these takes (a take job plans its own take: the whole cut list is still
         validated, the probe and sync checks are those of the takes mapped).
+    cuts_path
+        The cut table to read instead of ``<raw_dir>/cuts.tsv`` (e.g. a proposed cut
+        list written by another job).
 
     Raises
     ------
@@ -473,7 +477,7 @@ def make_plan(
     """
     raw = Path(raw_dir)
     takes = read_takes(raw / "takes.tsv")
-    cuts_path = raw / "cuts.tsv"
+    cuts_path = raw / "cuts.tsv" if cuts_path is None else Path(cuts_path)
     cuts = read_cuts(cuts_path)
     check_cuts(cuts, takes, inventory, cuts_path=cuts_path)
     for what, docs in (("probe", probes), ("sync", syncs)):

@@ -418,7 +418,7 @@ def _session(tmp_path: Path, pattern: str = "full") -> list[str]:
     records = []
     for item, take, frames, tc in items:
         uid = f"S-{pattern}-{item}"
-        _write_utterance(data, uid, frames, pattern)
+        _write_utterance(data / take, uid, frames, pattern)
         seg = _segment(uid, take, tc, frames)
         seg["pattern"] = pattern
         records.append(_write(recs / f"{take}.segment.json", [seg]))
@@ -445,7 +445,7 @@ def _session(tmp_path: Path, pattern: str = "full") -> list[str]:
         *map(str, syncs),
         "--coverage",
         str(cov),
-        "--data-dir",
+        "--takes-dir",
         str(data),
         "--out-dir",
         str(tmp_path / "qc"),
@@ -483,7 +483,7 @@ def _take_argv(argv: list[str], take: str, out: Path) -> list[str]:
     """The ``qc-take`` argv of one take of a ``_session`` qc argv."""
     records = argv[argv.index("--records") + 1 : argv.index("--sync")]
     layout = argv[argv.index("--layout") + 1]
-    data = argv[argv.index("--data-dir") + 1]
+    data = str(Path(argv[argv.index("--takes-dir") + 1]) / take)
     pattern = argv[argv.index("--pattern") + 1]
     take_records = [r for r in records if Path(r).name.startswith(f"{take}.")]
     return [

@@ -82,6 +82,12 @@ def test_sync_offsets_within_a_quarter_millisecond_at_both_ends(build):
         )
 
 
+def _product(build: Path, pattern: str, item: dict, kind: str) -> Path:
+    """A per-utterance Parquet product in its take's directory."""
+    take = item["take"]
+    return build / f"results/takes/SAMPLE/{pattern}/{take}/{kind}/{item['item_id']}.parquet"
+
+
 def _plan_items(build: Path, pattern: str):
     plan = json.loads((build / f"results/SAMPLE/{pattern}/plan.json").read_text())
     return [item for take in plan["takes"] for item in take["items"]]
@@ -99,9 +105,7 @@ def test_normalized_markers_and_head_pose_against_truth(build):
             ).to_pandas()
             truth = truth[(truth.mocap_frame >= first) & (truth.mocap_frame < first + n)]
             truth = truth.assign(frame=truth.mocap_frame - first)
-            ours = pq.read_table(
-                build / f"results/data/SAMPLE/{pattern}/markers/{item['item_id']}.parquet"
-            ).to_pandas()
+            ours = pq.read_table(_product(build, pattern, item, "markers")).to_pandas()
             assert len(ours) == n * ours.marker.nunique()
             both = ours.merge(truth, on=["frame", "marker"], suffixes=("", "_true"))
             face = both[both.valid & ~both.filled & (both.region != "neck")]
@@ -116,9 +120,7 @@ def test_normalized_markers_and_head_pose_against_truth(build):
             )
             pose = pq.read_table(raw / f"truth/{pattern}/{take}_pose.parquet").to_pandas()
             pose = pose[(pose.mocap_frame >= first) & (pose.mocap_frame < first + n)]
-            head = pq.read_table(
-                build / f"results/data/SAMPLE/{pattern}/headpose/{item['item_id']}.parquet"
-            ).to_pandas()
+            head = pq.read_table(_product(build, pattern, item, "headpose")).to_pandas()
             valid = head.valid.to_numpy()
             r_est = Rotation.from_quat(head[["qx", "qy", "qz", "qw"]].to_numpy()[valid])
             r_true = Rotation.from_quat(pose[["qx", "qy", "qz", "qw"]].to_numpy()[valid])
@@ -182,16 +184,12 @@ def test_face_motion_is_the_true_marker_motion_mapped_onto_the_mesh(build):
                 ],
                 axis=-1,
             )
-            ours = pq.read_table(
-                build / f"results/data/SAMPLE/{pattern}/markers/{item['item_id']}.parquet"
-            ).to_pandas()
+            ours = pq.read_table(_product(build, pattern, item, "markers")).to_pandas()
             valid = ours.pivot(index="frame", columns="marker", values="valid")[names]
             motion = true_xyz - rest_mm[None]
             motion[~valid.to_numpy(bool)] = np.nan
             expected = map_motion(assignment, motion)
-            face = pq.read_table(
-                build / f"results/data/SAMPLE/{pattern}/face/{item['item_id']}.parquet"
-            ).to_pandas()
+            face = pq.read_table(_product(build, pattern, item, "face")).to_pandas()
             got = face[["dx", "dy", "dz"]].to_numpy(float).reshape(n, -1, 3)
             assert got.shape == expected.shape
             known = np.isfinite(got).all(axis=-1)

@@ -6,9 +6,9 @@ runs, so the atomic writer's temporary files (``.<name>.<random>.part``) and Sna
 lock stay behind. The build runs in a directory whose path has spaces and non-ASCII
 characters (`収録 話者A`), raw session included, so this is also the full sample build
 in such paths. The kill moments are random (seeded, printed). Half of them are pinned to
-a write in the staging tree: as soon as a temporary file shows there the whole group is
-stopped (SIGSTOP, so the writer cannot finish its rename) and then killed, so that the
-next run does meet the leftovers that once wedged the release.
+a write in a take directory (results/takes/): as soon as a temporary file shows there
+the whole group is stopped (SIGSTOP, so the writer cannot finish its rename) and then
+killed, so that the next run does meet the leftovers that once wedged the release.
 """
 
 from __future__ import annotations
@@ -80,7 +80,7 @@ def test_killed_build_resumes_to_the_same_release(tmp_path):
     spk = yaml.safe_load(spk_path.read_text())
     spk["raw"] = str(root / "raw disk" / "SAMPLE")
     spk_path.write_text(yaml.safe_dump(spk, allow_unicode=True), encoding="utf-8")
-    staging = work / "results" / "data"
+    staging = work / "results" / "takes"
     moments, leftovers = [], []
     with open(tmp_path / "killed-runs.log", "wb") as log:
         for attempt in range(4):

@@ -190,7 +190,7 @@ TAKES = [
     for pattern, takes in patterns.items()
     for take in takes
 ]
-DATA = "results/data"
+TAKES_DIR = "results/takes"
 RELEASE_NAME = f"{config['corpus']['name']}-{config['corpus']['version']}"
 
 
@@ -220,11 +220,57 @@ def take_cuts(speaker, pattern, take):
     return ", ".join(SESSION[speaker][pattern][take]["cuts"])
 
 
-def item_files(speaker, pattern, take, kind, ext):
-    """Per-utterance product files of one take: results/data/<spk>/<pattern>/<kind>/<item>.<ext>."""
+def take_cut_table(speaker, pattern, take):
+    """The cut table a take's segment job reads (an ordinary input: it may be a job's
+    output, e.g. a proposed cut list, as well as the raw directory's cuts.tsv)."""
+    return f"{raw_dir(speaker, pattern)}/cuts.tsv"
+
+
+TAKE_KINDS = {
+    "segment": ("mocap", "video", "audio"),
+    "normalize": ("markers", "headpose"),
+    "facemap": ("face",),
+    "proxy": ("video_mp4",),
+}
+"""Product directories of a take, by the stage (take job) that writes them."""
+
+
+def take_dir(speaker, pattern, take):
+    """A take's own product tree: results/takes/<spk>/<pattern>/<take>/<kind>/<item>.<ext>.
+
+    Each take job declares the kind directories it writes (directory() outputs), so the
+    DAG holds a few paths per take whatever the number of utterances; the release links
+    every file into data/<spk>/<pattern>/<kind>/ (payload layout unchanged).
+    """
+    return f"{TAKES_DIR}/{speaker}/{pattern}/{take}"
+
+
+def take_kind_dirs(speaker, pattern, take, stage):
+    """The kind directories one stage writes for a take (the forehead pattern has no
+    markers product: its four markers are the references)."""
+    kinds = TAKE_KINDS[stage]
+    if not has_face(pattern):
+        kinds = tuple(k for k in kinds if k != "markers")
+    return {k: f"{take_dir(speaker, pattern, take)}/{k}" for k in kinds}
+
+
+def take_record(speaker, pattern, take, stage):
+    """The record a take job writes last (a JSON list, one entry per utterance)."""
+    return f"results/{speaker}/{pattern}/records/{take}.{stage}.json"
+
+
+def take_stages(pattern):
+    """The take jobs of a pattern (no face mapping for the forehead pattern)."""
+    return [s for s in TAKE_KINDS if s != "facemap" or has_face(pattern)]
+
+
+def all_take_dirs():
+    """Every take's product directories (what the release links into its payload)."""
     return [
-        f"{DATA}/{speaker}/{pattern}/{kind}/{item}.{ext}"
-        for item in take_items(speaker, pattern, take)
+        path
+        for sid, pattern, take in TAKES
+        for stage in take_stages(pattern)
+        for path in take_kind_dirs(sid, pattern, take, stage).values()
     ]
 
 
@@ -239,17 +285,11 @@ def has_face(pattern):
 
 def record_files():
     """Per-take JSON records that the release merges into the utterance index."""
-    files = []
-    for sid, pattern, take in TAKES:
-        base = f"results/{sid}/{pattern}/records/{take}"
-        files += [
-            f"{base}.segment.json",
-            f"{base}.normalize.json",
-            f"{base}.proxy.json",
-        ]
-        if has_face(pattern):
-            files.append(f"{base}.facemap.json")
-    return files
+    return [
+        take_record(sid, pattern, take, stage)
+        for sid, pattern, take in TAKES
+        for stage in take_stages(pattern)
+    ]
 
 
 def describe_args():
@@ -321,17 +361,20 @@ QC_FILES = (
 
 def qc_take_record_files(speaker, pattern, take):
     """The records of one take's segment and normalize jobs (what its QC summary reads)."""
-    return [
-        f"results/{speaker}/{pattern}/records/{take}.{stage}.json"
-        for stage in ("segment", "normalize")
-    ]
+    return [take_record(speaker, pattern, take, s) for s in ("segment", "normalize")]
+
+
+def qc_take_dirs(speaker, pattern, take):
+    """The product directories a take's QC reads: mocap clips, head pose, markers."""
+    dirs = take_kind_dirs(speaker, pattern, take, "normalize")
+    return [take_kind_dirs(speaker, pattern, take, "segment")["mocap"], *dirs.values()]
 
 
 def qc_record_files(speaker, pattern):
     """The take records one QC job reads (segment, normalize and, with a face, facemap)."""
     stages = ("segment", "normalize") + (("facemap",) if has_face(pattern) else ())
     return [
-        f"results/{speaker}/{pattern}/records/{take}.{stage}.json"
+        take_record(speaker, pattern, take, stage)
         for take in takes_of(speaker, pattern)
         for stage in stages
     ]

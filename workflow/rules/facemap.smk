@@ -37,15 +37,15 @@ for _sid, _pat, _take in TAKES:
             f"facemap_{_sid}_{_pat}_{_take}"
         input:
             reference=f"results/{_sid}/{_pat}/reference.json",
-            markers=item_files(_sid, _pat, _take, "markers", "parquet"),
+            # the segment record lists the take's items; normalize wrote their markers
+            segment=take_record(_sid, _pat, _take, "segment"),
+            markers=take_kind_dirs(_sid, _pat, _take, "normalize")["markers"],
             mesh=face_model(_sid)["mesh"],
             placement=face_model(_sid)["placement"],
             layout=SPEAKERS[_sid]["layout"],
         output:
-            # records first: the release asks for them (see segment.smk: producer lookup)
-            records=f"results/{_sid}/{_pat}/records/{_take}.facemap.json",
-            motion=item_files(_sid, _pat, _take, "face", "parquet"),
-            glb=item_files(_sid, _pat, _take, "face", "glb"),
+            records=take_record(_sid, _pat, _take, "facemap"),
+            face=directory(take_kind_dirs(_sid, _pat, _take, "facemap")["face"]),
         log:
             f"logs/{_sid}/{_pat}/facemap/{_take}.log",
         benchmark:
@@ -58,13 +58,13 @@ for _sid, _pat, _take in TAKES:
             runtime=60,
         params:
             pattern=_pat,
-            out=lambda w, output: Path(output.motion[0]).parent,
             max_error=config["facemap"]["max_error_mm"],
             max_components=config["facemap"]["max_components"],
         shell:
             "corpus-tools facemap --mesh {input.mesh:q} --placement {input.placement:q}"
             " --layout {input.layout:q} --pattern {params.pattern:q}"
-            " --reference {input.reference:q} --face-dir {params.out:q}"
+            " --reference {input.reference:q} --face-dir {output.face:q}"
             " --max-error-mm {params.max_error} --max-components {params.max_components}"
-            " --jobs {threads} --summary {output.records:q} {input.markers:q}"
+            " --jobs {threads} --summary {output.records:q}"
+            " --segment-records {input.segment:q} --markers-dir {input.markers:q}"
             " > {log:q} 2>&1"

@@ -31,21 +31,24 @@ rule reference:
 
 
 for _sid, _pat, _take in TAKES:
-    # records first, then facemap's inputs (see segment.smk: producer lookup)
-    _outputs = {"records": f"results/{_sid}/{_pat}/records/{_take}.normalize.json"}
-    if has_face(_pat):
-        _outputs["markers"] = item_files(_sid, _pat, _take, "markers", "parquet")
-    _outputs["headpose"] = item_files(_sid, _pat, _take, "headpose", "parquet")
 
     rule:
         name:
             f"normalize_{_sid}_{_pat}_{_take}"
         input:
             reference=f"results/{_sid}/{_pat}/reference.json",
-            clips=item_files(_sid, _pat, _take, "mocap", "c3d"),
+            # the segment record lists the take's clips (in cut order) in its mocap dir
+            segment=take_record(_sid, _pat, _take, "segment"),
+            clips=take_kind_dirs(_sid, _pat, _take, "segment")["mocap"],
             layout=SPEAKERS[_sid]["layout"],
         output:
-            **_outputs,
+            **{
+                kind: directory(path)
+                for kind, path in take_kind_dirs(
+                    _sid, _pat, _take, "normalize"
+                ).items()
+            },
+            records=take_record(_sid, _pat, _take, "normalize"),
         log:
             f"logs/{_sid}/{_pat}/normalize/{_take}.log",
         benchmark:
@@ -57,11 +60,10 @@ for _sid, _pat, _take in TAKES:
         params:
             pattern=_pat,
             speaker=_sid,
-            markers=lambda w, output: flag(
+            markers=flag(
                 "--markers-dir",
-                Path(output.markers[0]).parent if "markers" in output.keys() else None,
+                take_kind_dirs(_sid, _pat, _take, "normalize").get("markers"),
             ),
-            headpose=lambda w, output: Path(output.headpose[0]).parent,
             method=config["normalize"]["method"],
             max_gap=config["normalize"]["max_gap_s"],
             min_singular=config["normalize"]["min_singular_mm"],
@@ -77,7 +79,9 @@ for _sid, _pat, _take in TAKES:
         shell:
             "corpus-tools normalize --layout {input.layout:q} --pattern {params.pattern:q}"
             " --speaker {params.speaker:q} --reference {input.reference:q}"
-            " {params.markers} --headpose-dir {params.headpose:q}"
+            " {params.markers} --headpose-dir {output.headpose:q}"
             " --method {params.method:q} --max-gap-s {params.max_gap}"
             " --min-singular-mm {params.min_singular} --pose-smooth-s {params.smooth}"
-            " {params.limits} --summary {output.records:q} {input.clips:q} > {log:q} 2>&1"
+            " {params.limits} --summary {output.records:q}"
+            " --segment-records {input.segment:q} --clips-dir {input.clips:q}"
+            " > {log:q} 2>&1"

@@ -1,5 +1,5 @@
 # MP4 proxies (one job per take): each utterance's DV clip and synced WAV as an H.264 +
-# AAC MP4 that browsers play, in results/data/<speaker>/<pattern>/video_mp4/.
+# AAC MP4 that browsers play, in results/takes/<speaker>/<pattern>/<take>/video_mp4/.
 
 
 for _sid, _pat, _take in TAKES:
@@ -8,13 +8,13 @@ for _sid, _pat, _take in TAKES:
         name:
             f"proxy_{_sid}_{_pat}_{_take}"
         input:
-            video=item_files(_sid, _pat, _take, "video", "dv"),
-            audio=item_files(_sid, _pat, _take, "audio", "wav"),
-            segment=f"results/{_sid}/{_pat}/records/{_take}.segment.json",
+            # the segment record lists the take's items, in its video and audio dirs
+            segment=take_record(_sid, _pat, _take, "segment"),
+            video=take_kind_dirs(_sid, _pat, _take, "segment")["video"],
+            audio=take_kind_dirs(_sid, _pat, _take, "segment")["audio"],
         output:
-            # records first: the release asks for them (see segment.smk: producer lookup)
-            records=f"results/{_sid}/{_pat}/records/{_take}.proxy.json",
-            mp4=item_files(_sid, _pat, _take, "video_mp4", "mp4"),
+            records=take_record(_sid, _pat, _take, "proxy"),
+            mp4=directory(take_kind_dirs(_sid, _pat, _take, "proxy")["video_mp4"]),
         log:
             f"logs/{_sid}/{_pat}/proxy/{_take}.log",
         benchmark:
@@ -25,7 +25,7 @@ for _sid, _pat, _take in TAKES:
             mem_mb=300,
             runtime=120,
         params:
-            data=lambda w, input: Path(input.video[0]).parent.parent,
+            data=take_dir(_sid, _pat, _take),
             preset=config["proxy"]["preset"],
             crf=config["proxy"]["crf"],
             keyint=config["proxy"]["keyint"],

@@ -6,12 +6,10 @@
 
 rule release:
     input:
-        # The take records stand for the payload: the take jobs declare every file and
-        # write their records last. Listing the ~7 files per utterance here again would
-        # change nothing (Snakemake does not rebuild a deleted intermediate file while
-        # what depends on it is up to date; the release refuses a payload file missing
-        # from staging) and cost ~1 s of DAG building in every run at full size.
+        # The take records (one entry per utterance) and the take directories the
+        # payload is linked from: a few declared paths per take, not ~7 per utterance
         records=record_files(),
+        take_dirs=all_take_dirs(),
         figures=report_figures(),
         # optional prompt texts: an input, so a corrected text re-runs the release
         texts=[config["texts"]] if config.get("texts") else [],
@@ -28,7 +26,6 @@ rule release:
         mem_mb=2000,
         runtime=60,
     params:
-        staging=DATA,
         # file hashes reused when inode, size and mtime are unchanged (a cache, not an
         # output: an incremental rebuild re-hashes only the files its jobs rewrote)
         digests="results/release/digests.tsv",
@@ -41,7 +38,7 @@ rule release:
         # already shell-quoted
         describe=describe_args(),
     shell:
-        "corpus-tools release --staging {params.staging:q} --records {input.records:q}"
+        "corpus-tools release --take-dirs {input.take_dirs:q} --records {input.records:q}"
         " --corpus-root {params.root:q} --name {params.name:q}"
         " --version {params.version:q} --manifests-dir manifests {params.texts}"
         " {params.date} --digest-cache {params.digests:q} {params.describe}"

@@ -10,9 +10,10 @@ for _sid, _pat, _take in TAKES:
         name:
             f"qc_take_{_sid}_{_pat}_{_take}"
         input:
-            # the records are written last by the jobs that write the products, so they
-            # stand for the take's clips, head poses and markers (fewer files to track)
+            # the records list the take's utterances; their clips, head poses and
+            # markers are in the take's directories
             records=qc_take_record_files(_sid, _pat, _take),
+            dirs=qc_take_dirs(_sid, _pat, _take),
             layout=SPEAKERS[_sid]["layout"],
         output:
             f"results/{_sid}/{_pat}/qc/takes/{_take}.json",
@@ -28,7 +29,7 @@ for _sid, _pat, _take in TAKES:
             speaker=_sid,
             pattern=_pat,
             take=_take,
-            data=f"{DATA}/{_sid}/{_pat}",
+            data=take_dir(_sid, _pat, _take),
         shell:
             "corpus-tools qc-take --speaker {params.speaker:q} --pattern {params.pattern:q}"
             " --take {params.take:q} --layout {input.layout:q} --records {input.records:q}"
@@ -38,6 +39,12 @@ for _sid, _pat, _take in TAKES:
 rule qc:
     input:
         records=lambda w: qc_record_files(w.speaker, w.pattern),
+        # the figures read one utterance's products from its take's directories
+        dirs=lambda w: [
+            path
+            for take in takes_of(w.speaker, w.pattern)
+            for path in qc_take_dirs(w.speaker, w.pattern, take)
+        ],
         syncs=lambda w: expand(
             "results/{{speaker}}/{{pattern}}/sync/{take}.json",
             take=takes_of(w.speaker, w.pattern),
@@ -113,12 +120,12 @@ rule qc:
         mem_mb=2000,
         runtime=30,
     params:
-        data=lambda w: f"{DATA}/{w.speaker}/{w.pattern}",
+        data=lambda w: f"{TAKES_DIR}/{w.speaker}/{w.pattern}",
         out=lambda w, output: Path(output.sync).parent,
         max_gap=config["normalize"]["max_gap_s"],
     shell:
         "corpus-tools qc --speaker {wildcards.speaker:q} --pattern {wildcards.pattern:q}"
         " --layout {input.layout:q} --records {input.records:q} --sync {input.syncs:q}"
         " --coverage {input.coverage:q} --take-summaries {input.summaries:q}"
-        " --data-dir {params.data:q}"
+        " --takes-dir {params.data:q}"
         " --max-gap-s {params.max_gap} --out-dir {params.out:q} > {log:q} 2>&1"

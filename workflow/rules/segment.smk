@@ -43,11 +43,12 @@ for _sid, _pat, _take in TAKES:
             f"segment_{_sid}_{_pat}_{_take}"
         input:
             # Each take job plans its own take (validating the whole cut list) and
-            # depends on no other take: the cut list is ancient (its mtime ignored) and the
-            # take's own cut rows are a param, so changing one cut re-runs only its take;
-            # the same for the inventory rows of the take's items.
+            # depends on no other take: the cut table is ancient (its mtime ignored) and
+            # the take's own cut rows are a param, so changing one cut re-runs only its
+            # take; the same for the inventory rows of the take's items. The cut table is
+            # an ordinary input (take_cut_table): another job may write it.
             # The pattern's plan job still checks coverage and writes plan.json for QC.
-            cuts=ancient(f"{raw_dir(_sid, _pat)}/cuts.tsv"),
+            cuts=ancient(take_cut_table(_sid, _pat, _take)),
             inventory=ancient(config["inventory"]),
             probe=f"results/{_sid}/{_pat}/probe/{_take}.json",
             sync=f"results/{_sid}/{_pat}/sync/{_take}.json",
@@ -56,14 +57,14 @@ for _sid, _pat, _take in TAKES:
             c3d=raw_file(_sid, _pat, _take, "c3d"),
             dat=raw_file(_sid, _pat, _take, "dat"),
         output:
-            # Snakemake finds the producer of an input file by matching it against this
-            # list in order, compiling a regex for every entry it passes: the records
-            # (what qc_take, proxy and the release ask for) first, then the mocap clips
-            # (normalize's inputs), then video and audio (the proxies')
-            records=f"results/{_sid}/{_pat}/records/{_take}.segment.json",
-            mocap=item_files(_sid, _pat, _take, "mocap", "c3d"),
-            video=item_files(_sid, _pat, _take, "video", "dv"),
-            audio=item_files(_sid, _pat, _take, "audio", "wav"),
+            **{
+                kind: directory(path)
+                for kind, path in take_kind_dirs(_sid, _pat, _take, "segment").items()
+            },
+            # the record (what normalize, facemap, proxy, qc_take and the release read)
+            # lists the take's utterances; the clips go into the take's own directories
+            # (one directory() output per kind: a few DAG paths per take, not per clip)
+            records=take_record(_sid, _pat, _take, "segment"),
         log:
             f"logs/{_sid}/{_pat}/segment/{_take}.log",
         benchmark:
@@ -79,10 +80,10 @@ for _sid, _pat, _take in TAKES:
             speaker=_sid,
             pattern=_pat,
             raw=lambda w, input: Path(input.takes).parent,
-            out=lambda w, output: Path(output.video[0]).parent.parent,
+            out=take_dir(_sid, _pat, _take),
         shell:
             "corpus-tools segment --plan-take --take {params.take:q}"
             " --speaker {params.speaker:q} --pattern {params.pattern:q}"
-            " --inventory {input.inventory:q} --probe {input.probe:q}"
-            " --sync {input.sync:q} --raw-dir {params.raw:q} --out-dir {params.out:q}"
-            " --records {output.records:q} > {log:q} 2>&1"
+            " --cuts {input.cuts:q} --inventory {input.inventory:q}"
+            " --probe {input.probe:q} --sync {input.sync:q} --raw-dir {params.raw:q}"
+            " --out-dir {params.out:q} --records {output.records:q} > {log:q} 2>&1"
