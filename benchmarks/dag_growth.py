@@ -18,12 +18,16 @@ prints the functions with most cumulative and own time (where parse and DAG time
 The workflow and library come from git ``HEAD`` (``--source worktree``: the working
 tree), or from ``--snapshot DIR``, an existing snapshot (``full_session.py`` passes its
 own). The raw session is ``--raw DIR`` (the directory holding ``full/``, as made by
-``corpus-tools sample DIR --items all --patterns full``).
+``corpus-tools sample DIR --items all --patterns full``), or ``--fake DIR``: only the
+tables and the raw files' existence matter to the DAG, so this writes a ``full/`` with
+the full-size tables (the inventory's 875 items in 6 takes, 3 s apart) and empty media
+files, in a second instead of generating 11 GB.
 
 Usage::
 
     python benchmarks/dag_growth.py --raw /work/fullsize/raw
     python benchmarks/dag_growth.py --raw /work/fullsize/raw --patterns 1,16 --profile 16
+    python benchmarks/dag_growth.py --fake /tmp/fake-raw
 """
 
 from __future__ import annotations
@@ -77,6 +81,42 @@ def make_workflow(base: Path, dest: Path, raw: Path, n: int) -> None:
         (dest / "config" / "speakers" / f"{sid}.yaml").write_text(
             yaml.safe_dump(spk, sort_keys=False)
         )
+
+
+def make_fake_raw(dest: Path, inventory: Path, n_takes: int = 6) -> Path:
+    """A raw session for the DAG only: full-size ``takes.tsv``/``cuts.tsv``, empty media.
+
+    Every inventory item is cut once, the items split into ``n_takes`` takes in
+    inventory order, 2 s long and 3 s apart (``HH:MM:SS;10``: valid drop-frame
+    timecodes, take ``k`` in hour ``k``); the DV, C3D and DAT files exist but are empty
+    (no job runs).
+    """
+    import csv
+
+    with open(inventory, newline="", encoding="utf-8") as fh:
+        items = [row["item_id"] for row in csv.DictReader(fh, delimiter="\t")]
+    pdir = dest / PATTERN
+    for sub in ("dv", "mocap", "dat"):
+        (pdir / sub).mkdir(parents=True, exist_ok=True)
+    per_take = -(-len(items) // n_takes)
+    takes = [f"{PATTERN}_t{k + 1}" for k in range(n_takes)]
+    lines = ["take\tdv\tc3d\tdat"]
+    for take in takes:
+        lines.append(f"{take}\tdv/{take}.dv\tmocap/{take}.c3d\tdat/{PATTERN}_tape1.wav")
+        (pdir / "dv" / f"{take}.dv").touch()
+        (pdir / "mocap" / f"{take}.c3d").touch()
+    (pdir / "dat" / f"{PATTERN}_tape1.wav").touch()
+    (pdir / "takes.tsv").write_text("\n".join(lines) + "\n")
+    cuts = ["item_id\ttake\ttc_in\ttc_out"]
+    for i, item in enumerate(items):
+        k, sec = divmod(i, per_take)
+        m, s = divmod(sec * 3, 60)
+        cuts.append(
+            f"{item}\t{takes[k]}\t{k + 1:02d}:{m:02d}:{s:02d};10"
+            f"\t{k + 1:02d}:{m:02d}:{s + 2:02d};10"
+        )
+    (pdir / "cuts.tsv").write_text("\n".join(cuts) + "\n")
+    return dest
 
 
 def measure(wf: Path, env: dict[str, str], logs: Path, repeat: int) -> dict[str, Any]:
@@ -135,7 +175,11 @@ def profile(wf: Path, env: dict[str, str], logs: Path, top: int) -> dict[str, An
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--raw", type=Path, required=True, help="raw session (holds full/)")
+    source = parser.add_mutually_exclusive_group(required=True)
+    source.add_argument("--raw", type=Path, help="raw session (holds full/)")
+    source.add_argument(
+        "--fake", type=Path, help="write a fake raw session (tables, empty media) here"
+    )
     parser.add_argument("--patterns", default="1,4,16", help="comma list of N")
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--source", choices=("head", "worktree"), default="head")
@@ -148,7 +192,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
 
-    raw = args.raw.resolve()
+    if args.fake:
+        base_dir = args.snapshot or Path(__file__).resolve().parent.parent
+        raw = make_fake_raw(args.fake.resolve(), base_dir / "config" / "inventory.tsv")
+    else:
+        raw = args.raw.resolve()
     if not (raw / PATTERN / "cuts.tsv").is_file():
         raise SystemExit(f"{raw}: no {PATTERN}/cuts.tsv (pass the session directory)")
     work = (

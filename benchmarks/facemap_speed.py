@@ -9,7 +9,7 @@ Two passes over the same utterances:
    Snakemake runs a ``threads: 1`` rule), with its wall time, CPU time and peak RSS.
 
 The utterances are either markers Parquet files given on the command line (e.g. one take
-of a built full-size session: ``results/data/<speaker>/<pattern>/markers/*.parquet``
+of a built full-size session: ``results/takes/<speaker>/<pattern>/<take>/markers/*.parquet``
 with that session's ``reference.json``), or ``--synthetic N`` generated ones (137-marker
 ``full`` pattern, ~3.5 s each, 0.2 mm noise, a few gaps; rest = the placement).
 
@@ -17,7 +17,7 @@ Usage::
 
     python benchmarks/facemap_speed.py --synthetic 40
     python benchmarks/facemap_speed.py --reference WF/results/FULL/full/reference.json \\
-        WF/results/data/FULL/full/markers/c{09..50}.parquet ...
+        WF/results/takes/FULL/full/full_t1/markers/c{09..50}.parquet ...
     python benchmarks/facemap_speed.py --jobs 2 ...   # the child also with --jobs 2
 
 Nothing is asserted: the figures are printed for a person to judge.

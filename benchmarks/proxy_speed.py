@@ -1,9 +1,10 @@
 """Benchmark the proxy stage: encode cost per minute of video, by x264 preset.
 
-For every DV clip with its WAV under ``DATA_DIR`` (a built ``results/data/<speaker>/
-<pattern>``: ``video/<item>.dv`` and ``audio/<item>.wav``), each preset encodes all clips
-with :func:`corpus_tools.proxy.encode.encode_proxy` (one thread, as the workflow runs it).
-The baseline, measured in the same run on the same clips, is the *floor* of any encoder:
+For every DV clip with its WAV under ``DATA_DIR`` (a built take directory
+``results/takes/<speaker>/<pattern>/<take>``: ``video/<item>.dv`` and
+``audio/<item>.wav``), each preset encodes all clips with
+:func:`corpus_tools.proxy.encode.encode_proxy` (one thread, as the workflow runs it). The
+baseline, measured in the same run on the same clips, is the *floor* of any encoder:
 ffmpeg decoding the DV and converting it to yuv420p into the null muxer. Printed per
 preset: CPU seconds of the ffmpeg children (user + sys, from ``getrusage``, so a crowded
 machine inflates wall time more than this), frames per CPU second, CPU seconds and MB per
@@ -11,7 +12,7 @@ minute of video, and the ratio to the floor. Medians over ``--repeat`` runs.
 
 Usage::
 
-    python benchmarks/proxy_speed.py results/data/SAMPLE/full
+    python benchmarks/proxy_speed.py results/takes/SAMPLE/full/full_t1
     python benchmarks/proxy_speed.py --presets ultrafast superfast veryfast --repeat 3 DIR
 
 ``--build-s S --build-video-min M``: also print what the proxies add to a build that took
@@ -71,7 +72,7 @@ def _encode(clips, settings: ProxySettings, out: Path) -> tuple[float, float, in
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("data_dir", type=Path, help="results/data/<speaker>/<pattern>")
+    p.add_argument("data_dir", type=Path, help="results/takes/<speaker>/<pattern>/<take>")
     p.add_argument("--presets", nargs="+", default=["ultrafast", "superfast", "veryfast"])
     p.add_argument("--repeat", type=int, default=3)
     p.add_argument("--crf", type=int, default=ProxySettings.crf)
