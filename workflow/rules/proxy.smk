@@ -25,7 +25,7 @@ for _sid, _pat, _take in TAKES:
             mem_mb=300,
             runtime=120,
         params:
-            data=take_dir(_sid, _pat, _take),
+            data=lambda w, input: Path(input.video).parent,
             preset=config["proxy"]["preset"],
             crf=config["proxy"]["crf"],
             keyint=config["proxy"]["keyint"],

@@ -29,7 +29,7 @@ for _sid, _pat, _take in TAKES:
             speaker=_sid,
             pattern=_pat,
             take=_take,
-            data=take_dir(_sid, _pat, _take),
+            data=lambda w, input: Path(input.dirs[0]).parent,
         shell:
             "corpus-tools qc-take --speaker {params.speaker:q} --pattern {params.pattern:q}"
             " --take {params.take:q} --layout {input.layout:q} --records {input.records:q}"
@@ -120,7 +120,7 @@ rule qc:
         mem_mb=2000,
         runtime=30,
     params:
-        data=lambda w: f"{TAKES_DIR}/{w.speaker}/{w.pattern}",
+        data=lambda w, input: Path(input.dirs[0]).parent.parent,
         out=lambda w, output: Path(output.sync).parent,
         max_gap=config["normalize"]["max_gap_s"],
     shell:

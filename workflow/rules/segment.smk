@@ -80,7 +80,7 @@ for _sid, _pat, _take in TAKES:
             speaker=_sid,
             pattern=_pat,
             raw=lambda w, input: Path(input.takes).parent,
-            out=take_dir(_sid, _pat, _take),
+            out=lambda w, output: Path(output.video).parent,
         shell:
             "corpus-tools segment --plan-take --take {params.take:q}"
             " --speaker {params.speaker:q} --pattern {params.pattern:q}"
