@@ -23,6 +23,7 @@ LAYERS = (
     "session",
     "sync",
     "segment",
+    "propose",
     "headmotion",
     "face",
     "proxy",

@@ -1,0 +1,177 @@
+"""The proposer's parts on small synthetic cases whose answer the test itself sets."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import signal
+
+from corpus_tools.propose.audio import RATE_HZ, array_features
+from corpus_tools.propose.bounds import Span, place_cuts, timecodes
+from corpus_tools.propose.classify import classify_events
+from corpus_tools.propose.clock import FRAME_S, TakeClock
+from corpus_tools.propose.detect import find_events
+from corpus_tools.propose.match import align, expected
+from corpus_tools.propose.table import ProposedCut, proposed_tsv, read_proposed
+from corpus_tools.propose.utterances import group_utterances
+
+
+def _vowel(rng, dur_s: float, f0: float, amp: float) -> np.ndarray:
+    """A voiced sound: a glottal pulse train through two formants, Hann envelope."""
+    n = round(dur_s * RATE_HZ)
+    x = np.zeros(n)
+    x[:: round(RATE_HZ / f0)] = 1.0
+    for f, bw in ((700.0, 90.0), (1500.0, 120.0)):
+        r = np.exp(-np.pi * bw / RATE_HZ)
+        x = signal.lfilter([1.0], [1.0, -2 * r * np.cos(2 * np.pi * f / RATE_HZ), r * r], x)
+    x = signal.lfilter([1.0, -0.97], [1.0], x)
+    x *= np.hanning(n) ** 0.3
+    return amp * x / np.max(np.abs(x))
+
+
+def _noise(rng, dur_s: float, amp: float, band=(300.0, 3500.0)) -> np.ndarray:
+    n = round(dur_s * RATE_HZ)
+    sos = signal.butter(2, band, "bandpass", fs=RATE_HZ, output="sos")
+    x = signal.sosfilt(sos, rng.standard_normal(n)) * np.hanning(n)
+    return amp * x / np.max(np.abs(x))
+
+
+def _scene():
+    """Two readings (one of two syllables), a breath, a click, a cough; truth spans."""
+    rng = np.random.default_rng(7)
+    x = 10 ** (-60 / 20) * rng.standard_normal(round(8.0 * RATE_HZ))
+    placed = []
+
+    def put(t0, sound, kind):
+        i = round(t0 * RATE_HZ)
+        x[i : i + sound.size] += sound
+        placed.append((kind, t0, t0 + sound.size / RATE_HZ))
+
+    put(0.5, _noise(rng, 0.35, 0.03), "breath")
+    put(1.2, _vowel(rng, 0.4, 130.0, 0.4), "speech")
+    put(1.75, _vowel(rng, 0.5, 120.0, 0.35), "speech")
+    click = np.zeros(round(0.004 * RATE_HZ))
+    click[:40] = rng.standard_normal(40) * 0.05
+    put(3.0, click, "smack")
+    put(4.0, _noise(rng, 0.25, 0.4, (250.0, 8000.0)), "cough")
+    put(5.5, _vowel(rng, 0.6, 180.0, 0.45), "speech")
+    return x, placed
+
+
+def test_events_classified_and_grouped():
+    """Speech is voiced and found (the two syllables as one utterance); the breath,
+    click and cough are heard and rejected."""
+    x, placed = _scene()
+    feat = array_features(x, x.size / RATE_HZ)
+    events, floor = find_events(feat)
+    assert abs(np.median(floor) - (-60.0 + 10 * np.log10(1.0))) < 3.0
+    classify_events(events, feat, None)
+    for kind, a, b in placed:
+        hit = [e for e in events if e.onset_s < b and e.offset_s > a]
+        assert hit, kind
+        if kind == "speech":
+            assert all(e.kind == "speech" for e in hit), (kind, hit)
+        else:
+            assert all(e.kind == kind for e in hit), (kind, [e.kind for e in hit])
+    utts = group_utterances(events, feat, None)
+    assert len(utts) == 2
+    assert abs(utts[0].onset_s - 1.2) < 0.03 and abs(utts[0].offset_s - 2.25) < 0.03
+    assert abs(utts[1].onset_s - 5.5) < 0.03 and abs(utts[1].offset_s - 6.1) < 0.03
+
+
+def test_alignment_skip_retake_extra():
+    """A false start, a skip told by the durations and an extra sound are all found."""
+    rows = [expected(c) for c in ("sentence", "word", "syllable", "sentence")]
+    # false start (0.5 s) of the sentence, sentence, syllable (the word skipped), an
+    # extra 0.7 s sound nothing explains... is as likely as a word: keep it clean:
+    durations = [0.5, 2.9, 0.3, 3.1]
+    a = align(durations, rows, {0: 0.2})
+    got = [(r.row, r.utterance, r.attempts) for r in a.readings]
+    assert got == [(0, 1, (0,)), (1, None, ()), (2, 2, ()), (3, 3, ())]
+    assert all(r.posterior > 0.9 for r in a.readings)
+    # one utterance more than the script explains, in the middle
+    b = align(
+        [2.9, 0.3, 0.3, 3.0], [expected(c) for c in ("sentence", "syllable", "sentence")]
+    )
+    assert b.readings[0].utterance == 0 and b.readings[-1].utterance == 3
+    assert len(b.extra) + sum(len(r.attempts) for r in b.readings) == 1
+
+
+def test_alignment_posterior_low_where_durations_cannot_tell():
+    """A word skipped among words: the path is one of two equal ones, posteriors ~0.5."""
+    rows = [expected("word")] * 3
+    a = align([0.7, 0.7], rows)
+    assert sum(r.utterance is None for r in a.readings) == 1
+    assert min(r.posterior for r in a.readings) < 0.7
+
+
+def _clock(n_frames=600, tc0=1000, pre=8, post=8):
+    return TakeClock(
+        n_dv_frames=n_frames,
+        runs=((0, tc0, n_frames),),
+        c3d_start_tc_frame=tc0 - pre,
+        c3d_start_subframe=0,
+        subframes_per_frame=4,
+        n_mocap_frames=4 * (n_frames + pre + post),
+        mocap_first_tc=tc0 - pre,
+        mocap_end_tc=tc0 + n_frames + post,
+    )
+
+
+def test_cuts_never_overlap_and_stay_in_the_take():
+    """Rolls reach into a neighbour: the boundary goes between the two speech spans and
+    both are flagged; a cut at the take's start is clamped to its first frame."""
+    clock = _clock()
+    spans = [
+        Span(0.05, 1.0, True, key="a"),
+        Span(1.2, 2.0, True, key="b"),
+        Span(2.1, 2.4, False, key=0),  # an earlier attempt: kept clear of
+        Span(3.0, 4.0, True, key="c"),
+    ]
+    cuts = place_cuts(spans, clock, {}, pre_roll_s=0.3, post_roll_s=0.3)
+    by = {s.key: s for s in cuts}
+    assert by["a"].k_in == 0
+    assert by["a"].k_out <= by["b"].k_in
+    assert by["a"].k_out * FRAME_S >= 1.0 and by["b"].k_in * FRAME_S <= 1.2
+    assert by["b"].k_out * FRAME_S <= 2.1 + FRAME_S
+    assert {"neighbour_close"} <= by["a"].flags and {"neighbour_close"} <= by["b"].flags
+    assert "neighbour_close" not in by["c"].flags
+    assert by["c"].k_in == int(np.floor((3.0 - 0.3) / FRAME_S))
+    assert by["c"].k_out == int(np.ceil((4.0 + 0.3) / FRAME_S))
+    assert timecodes(by["c"], clock) is not None
+
+
+def test_cut_clamped_to_the_mocap_trial():
+    """A trial that ends before the DV: the cut stops at the last fully covered frame."""
+    clock = _clock(post=-20)  # mocap ends 20 frames before the DV's end
+    last = (600 - 20) * FRAME_S
+    (cut,) = place_cuts(
+        [Span(last - 1.0, last - 0.1, True, key="x")],
+        clock,
+        {},
+        pre_roll_s=0.2,
+        post_roll_s=0.5,
+    )
+    assert cut.k_out == 580 and "low_confidence" not in cut.flags
+
+
+def test_table_round_trip(tmp_path):
+    rows = [
+        ProposedCut("a01", "t1", "01:00:00;00", "01:00:03;00", 0.25, 2.8, 0.93, ()),
+        ProposedCut("w003", "t1", None, None, None, None, 0.97, ("skipped",)),
+        ProposedCut(
+            "w002",
+            "t1",
+            "01:00:04;00",
+            "01:00:05;00",
+            4.1,
+            4.6,
+            0.4,
+            ("retake", "low_confidence"),
+        ),
+    ]
+    path = tmp_path / "cuts.proposed.tsv"
+    path.write_text(proposed_tsv(rows))
+    back = read_proposed(path)
+    assert [(r.item_id, r.tc_in, r.flags) for r in back] == [
+        (r.item_id, r.tc_in, r.flags) for r in rows
+    ]
