@@ -1,28 +1,36 @@
-"""The timeline of a synthetic pattern session: takes, items, pauses, tape, and the speech.
+"""The timeline of a synthetic pattern session: takes, scripts, readings, noises, tape.
 
 One pattern is one recording session on one timecode timeline (29.97 fps drop-frame;
 timeline frame ``n`` lies at ``n * 1001 / 30000`` s). Its takes follow each other with a
 few seconds of silence between them (DV and Vicon stop, the DAT keeps recording); inside a
-take the speaker reads the items with pauses of 0.6-1.5 s, mouth closed before and after
-each one. :func:`plan_pattern` lays that out, synthesizes every item's speech into one
+take the speaker reads the take's script as :mod:`corpus_tools.sample.reading` says
+(retakes, skips, pauses, breaths, smacks, coughs, creaks), mouth closed before and after
+each reading. :func:`plan_pattern` lays that out, synthesizes every sound into one
 continuous **source** (float32, 48 kHz on the video clock; source sample ``i`` sounds at
 timeline time ``origin_s + i / 48000``, ``origin_s`` = the first take's first DV frame),
-and samples the items' mouth opening and lip rounding at every mocap frame of every take.
+and samples the mouth opening and lip rounding at every mocap frame of every take.
 
 The source is streamed to a raw float32 file (not held in memory), so a full-size pattern
-(50 minutes) costs one item's worth of memory here.
+(50 minutes) costs one take's worth of sounds here.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from corpus_tools.errors import CorpusError
+from corpus_tools.sample.events import MAKERS, Sound, false_start, sound_span
+from corpus_tools.sample.reading import (
+    SAMPLE_SCRIPTS,
+    Entry,
+    Gap,
+    draw_entry,
+    sample_entry,
+)
 from corpus_tools.sample.speech import synthesize_item
 from corpus_tools.session.inventory import Item
 from corpus_tools.timecode import FRAMES_PER_10_MINUTES
@@ -37,11 +45,6 @@ PATTERN_CODES = {"full": 0, "half": 1, "forehead": 2}
 """Fixed RNG stream number per pattern, so a pattern's data do not depend on which other
 patterns are generated with it."""
 
-#: The default small session: per take, items covering the four categories.
-SAMPLE_TAKES: tuple[tuple[str, ...], ...] = (
-    ("a01", "w001", "s001"),
-    ("da01", "b01", "w002"),
-)
 #: Longest take (s): a C3D written by ezc3d holds at most 65535 mocap frames.
 MAX_TAKE_S = 540.0
 
@@ -56,6 +59,7 @@ def rng_for(seed: int, pattern: str, stream: int, *index: int) -> np.random.Gene
 # RNG stream numbers
 STREAM_PLAN, STREAM_SPEECH, STREAM_MOTION, STREAM_GAPS = 0, 1, 2, 3
 STREAM_NOISE, STREAM_CAMERA, STREAM_DAT = 4, 5, 6
+STREAM_EVENTS, STREAM_SOUNDS, STREAM_CUTS = 7, 8, 9
 
 
 @dataclass(frozen=True)
@@ -70,7 +74,11 @@ class ItemPlan:
         The item's speech in the pattern source: samples ``[start, start + n)`` (48 kHz,
         video clock); the mouth is closed at both ends.
     tc_in, tc_out
-        Cut (timeline frames, ``tc_out`` exclusive): the item plus 0.1-0.25 s margins.
+        Cut (timeline frames, ``tc_out`` exclusive) around the valid reading: from the
+        frame holding ``start_sample`` minus 0.1-0.25 s (floor) to the frame after its
+        end plus 0.1-0.25 s (ceil); the reading's array starts and ends with 40-80 ms
+        of silence, so the cut begins 0.14-0.36 s before the speech onset and ends
+        0.14-0.36 s after its offset.
     """
 
     item_id: str
@@ -80,6 +88,44 @@ class ItemPlan:
     n_samples: int
     tc_in: int
     tc_out: int
+
+
+@dataclass(frozen=True)
+class ReadingPlan:
+    """One reading of a script entry, or the skipped entry itself.
+
+    Attributes
+    ----------
+    script_index
+        Row of the take's script (0-based).
+    item_id, kind
+        The item, and ``full``, ``false_start`` or ``skipped``.
+    start_sample, n_samples
+        The reading's sound array in the source (``-1, 0`` when skipped).
+    onset_sample, offset_sample
+        True speech onset and offset (source samples, offset exclusive;
+        :func:`~corpus_tools.sample.events.sound_span`); ``-1`` when skipped.
+    valid
+        The last complete reading of the item in the take: the one its cut holds.
+    """
+
+    script_index: int
+    item_id: str
+    kind: str
+    start_sample: int
+    n_samples: int
+    onset_sample: int
+    offset_sample: int
+    valid: bool
+
+
+@dataclass(frozen=True)
+class NoisePlan:
+    """A breath, smack, cough or creak: its onset and offset (source samples)."""
+
+    kind: str
+    onset_sample: int
+    offset_sample: int
 
 
 @dataclass(frozen=True)
@@ -95,7 +141,11 @@ class TakePlan:
     pre_frames, post_frames
         Video frames of mocap before DV frame 0 and after the last DV frame.
     items
-        The items read in the take, in order.
+        The items cut from the take (one per valid reading), in order.
+    script
+        The take's script: item ids in teleprompter order (a repeated item twice).
+    readings, noises
+        Every reading (and skipped entry) in order, and every noise in order.
     """
 
     name: str
@@ -104,6 +154,9 @@ class TakePlan:
     pre_frames: int
     post_frames: int
     items: tuple[ItemPlan, ...]
+    script: tuple[str, ...] = ()
+    readings: tuple[ReadingPlan, ...] = ()
+    noises: tuple[NoisePlan, ...] = ()
 
     @property
     def c3d_start_frame(self) -> int:
@@ -222,18 +275,6 @@ def open_source(path: Path, n_samples: int) -> np.ndarray:
     return np.memmap(path, dtype="<f4", mode="r", shape=(n_samples,))
 
 
-def _take_groups(items: str, inventory: dict[str, Item]) -> list[list[Item]] | None:
-    if items == "sample":
-        missing = [i for take in SAMPLE_TAKES for i in take if i not in inventory]
-        if missing:
-            raise CorpusError(
-                f"the sample session reads items {', '.join(missing)}, which the "
-                "inventory lacks"
-            )
-        return [[inventory[i] for i in take] for take in SAMPLE_TAKES]
-    return None  # "all": split on the fly by duration
-
-
 def plan_pattern(
     pattern: str,
     seed: int,
@@ -241,7 +282,7 @@ def plan_pattern(
     items: str,
     source_path: Path,
 ) -> tuple[PatternPlan, dict[str, Drives]]:
-    """Lay out a pattern's session and synthesize its speech into ``source_path``.
+    """Lay out a pattern's session and synthesize its sounds into ``source_path``.
 
     Parameters
     ----------
@@ -252,8 +293,10 @@ def plan_pattern(
     inventory
         The prompt inventory (id -> item), in reading order.
     items
-        ``"sample"``: :data:`SAMPLE_TAKES` (two takes, about 8 s each); ``"all"``: every
-        inventory item in order, split into takes of 7.5-9 minutes.
+        ``"sample"``: :data:`~corpus_tools.sample.reading.SAMPLE_SCRIPTS` (two takes of
+        three or four script entries, 9-12 s each); ``"all"``: every inventory item in
+        order, split into takes of 7.5-9 minutes, the speaker's actions and noises drawn
+        (:mod:`corpus_tools.sample.reading`).
     source_path
         Raw float32 file to write the source to.
 
@@ -270,93 +313,82 @@ def plan_pattern(
     sign = 1.0 if (code + seed) % 2 == 0 else -1.0
     drift_ppm = sign * rng.uniform(10.0, 60.0)
 
-    groups = _take_groups(items, inventory)
-    queue: Sequence[Item] = list(inventory.values()) if groups is None else []
-    pending = list(groups) if groups is not None else None
-
+    scripted = _sample_scripts(pattern, items, inventory)
+    queue = list(inventory.values())
     writer = _SourceWriter(source_path)
     takes: list[TakePlan] = []
     drives: dict[str, Drives] = {}
     used_pre: set[int] = set()
     used_post: set[int] = set()
     dv_start = origin
+    entry_no = 0  # next script entry of the pattern (its random streams)
     q = 0  # next inventory item (items="all")
-    item_no = 0
-    while True:
-        if pending is not None:
-            if not pending:
-                break
-            group: list[Item] | None = pending.pop(0)
-        else:
-            if q >= len(queue):
-                break
-            group = None
+    while (scripted is not None and len(takes) < len(scripted)) or (
+        scripted is None and q < len(queue)
+    ):
         j = len(takes)
         name = f"{pattern}_t{j + 1}"
         pre = _distinct(rng, used_pre)
         post = _distinct(rng, used_post)
         take_rel_s = (dv_start - origin) * FRAME_S
-        take_target_s = rng.uniform(450.0, 530.0)
-        cursor = round((take_rel_s + rng.uniform(0.6, 1.0)) * RATE_HZ)
-        placed: list[ItemPlan] = []
-        pieces: list[tuple[int, np.ndarray, np.ndarray]] = []  # (k0, opening, rounding)
-        c3d_rel_frames = dv_start - pre - origin
-        end_sample = cursor
+        take_target_s = min(rng.uniform(450.0, 530.0), MAX_TAKE_S)
+        lead_out_s = rng.uniform(*((0.5, 0.7) if scripted else (0.6, 1.0)))
+        take_first = round(take_rel_s * RATE_HZ)
+        layout = _TakeLayout(name, take_first, origin)
+        k = 0
         while True:
-            if group is not None:
-                if len(placed) == len(group):
+            if scripted is not None:
+                if k == len(scripted[j]):
                     break
-                item = group[len(placed)]
+                item_id, action, noises = scripted[j][k]
+                entry = sample_entry(
+                    rng_for(seed, pattern, STREAM_EVENTS, entry_no),
+                    item_id,
+                    action,
+                    noises,
+                    first=not layout.readings_placed,
+                )
             else:
                 if q >= len(queue):
                     break
                 item = queue[q]
-            speech = synthesize_item(
-                item.category, rng_for(seed, pattern, STREAM_SPEECH, item_no), RATE_HZ
-            )
-            n = speech.signal.shape[0]
-            lead_out_s = rng.uniform(0.6, 1.0)
-            if group is None and placed:
-                length_s = (cursor + n) / RATE_HZ + lead_out_s - take_rel_s
-                if length_s > min(take_target_s, MAX_TAKE_S):
-                    break  # the item opens the next take (same speech stream there)
-            item_no += 1
-            q += group is None
-            writer.put(cursor, speech.signal)
-            margin_in = rng.uniform(0.1, 0.25)
-            margin_out = rng.uniform(0.1, 0.25)
-            tc_in = origin + math.floor((cursor / RATE_HZ - margin_in) / FRAME_S)
-            tc_out = origin + math.ceil(((cursor + n) / RATE_HZ + margin_out) / FRAME_S)
-            placed.append(
-                ItemPlan(item.item_id, item.category, name, cursor, n, tc_in, tc_out)
-            )
-            # Mouth drives at the mocap frames inside the item.
-            u0 = cursor / RATE_HZ / FRAME_S * SUBFRAMES - c3d_rel_frames * SUBFRAMES
-            u1 = (
-                cursor + n - 1
-            ) / RATE_HZ / FRAME_S * SUBFRAMES - c3d_rel_frames * SUBFRAMES
-            k = np.arange(math.ceil(u0), math.floor(u1) + 1)
-            pos = (c3d_rel_frames + k / SUBFRAMES) * FRAME_S * RATE_HZ - cursor
-            xs = np.arange(n)
-            pieces.append(
-                (
-                    int(k[0]) if k.size else 0,
-                    np.interp(pos, xs, speech.opening),
-                    np.interp(pos, xs, speech.rounding),
+                entry = draw_entry(
+                    rng_for(seed, pattern, STREAM_EVENTS, entry_no),
+                    item.item_id,
+                    item.category,
+                    first=not layout.readings_placed,
                 )
-            )
-            end_sample = cursor + n
-            cursor = end_sample + round(rng.uniform(0.6, 1.5) * RATE_HZ)
-            last_lead_out = lead_out_s
-        if not placed:
+            block = layout.lay_out(entry, inventory[entry.item_id], seed, pattern, entry_no)
+            if scripted is None and layout.readings_placed:
+                length_s = block.end / RATE_HZ + lead_out_s - take_rel_s
+                if length_s > take_target_s:
+                    break  # the entry opens the next take (same random streams there)
+            layout.commit(block)
+            entry_no += 1
+            k += 1
+            q += scripted is None
+        if not layout.readings_placed:
             break
-        end_rel_s = end_sample / RATE_HZ + last_lead_out
+        end_rel_s = layout.end / RATE_HZ + lead_out_s
         n_video = math.ceil((end_rel_s - take_rel_s) / FRAME_S)
-        take = TakePlan(name, dv_start, n_video, pre, post, tuple(placed))
+        take = TakePlan(
+            name,
+            dv_start,
+            n_video,
+            pre,
+            post,
+            tuple(layout.items),
+            tuple(layout.script),
+            tuple(layout.readings),
+            tuple(layout.noises),
+        )
         takes.append(take)
+        c3d_rel_frames = dv_start - pre - origin
         opening = np.zeros(take.n_mocap_frames)
         rounding = np.zeros(take.n_mocap_frames)
-        for k0, o, r in pieces:
+        for start, sound in layout.sounds:
+            writer.put(start, sound.signal)
+            k0, o, r = _drive_piece(start, sound, c3d_rel_frames)
             opening[k0 : k0 + o.shape[0]] = o
             rounding[k0 : k0 + r.shape[0]] = r
         drives[name] = Drives(opening, rounding)
@@ -370,6 +402,173 @@ def plan_pattern(
         drift_ppm=float(drift_ppm),
     )
     return PatternPlan(pattern, origin, tuple(takes), tape, n_source), drives
+
+
+def _drive_piece(
+    start: int, sound: Sound, c3d_rel_frames: int
+) -> tuple[int, np.ndarray, np.ndarray]:
+    """A sound's mouth drives at the mocap frames inside it: first frame, values."""
+    n = sound.signal.shape[0]
+    u0 = start / RATE_HZ / FRAME_S * SUBFRAMES - c3d_rel_frames * SUBFRAMES
+    u1 = (start + n - 1) / RATE_HZ / FRAME_S * SUBFRAMES - c3d_rel_frames * SUBFRAMES
+    k = np.arange(math.ceil(u0), math.floor(u1) + 1)
+    pos = (c3d_rel_frames + k / SUBFRAMES) * FRAME_S * RATE_HZ - start
+    xs = np.arange(n)
+    return (
+        int(k[0]) if k.size else 0,
+        np.interp(pos, xs, sound.opening),
+        np.interp(pos, xs, sound.rounding),
+    )
+
+
+@dataclass
+class _Block:
+    """One script entry laid out: its sounds, readings, noises and cut (not yet kept)."""
+
+    sounds: list[tuple[int, Sound]]
+    script: list[str]
+    readings: list[ReadingPlan]
+    noises: list[NoisePlan]
+    items: list[ItemPlan]
+    end: int
+
+
+class _TakeLayout:
+    """Places a take's script entries one after another on the source."""
+
+    def __init__(self, take: str, first_sample: int, origin: int):
+        self.take = take
+        self.origin = origin
+        self.end = first_sample  # end of the last sound (the take's start at first)
+        self.sounds: list[tuple[int, Sound]] = []
+        self.script: list[str] = []
+        self.readings: list[ReadingPlan] = []
+        self.noises: list[NoisePlan] = []
+        self.items: list[ItemPlan] = []
+
+    @property
+    def readings_placed(self) -> bool:
+        return any(r.kind != "skipped" for r in self.readings)
+
+    def lay_out(
+        self, entry: Entry, item: Item, seed: int, pattern: str, entry_no: int
+    ) -> _Block:
+        """Where the entry's gaps, noises and readings go after what is placed."""
+        sounds_rng = rng_for(seed, pattern, STREAM_SOUNDS, entry_no)
+        cut_rng = rng_for(seed, pattern, STREAM_CUTS, entry_no)
+        index = len(self.script)
+        block = _Block([], [entry.item_id], [], [], [], self.end)
+        if entry.action == "repeat":
+            block.script.append(entry.item_id)
+        if entry.action == "skip":
+            block.readings.append(
+                ReadingPlan(index, entry.item_id, "skipped", -1, 0, -1, -1, False)
+            )
+            return block
+        t = self.end
+        for r, gap in enumerate(entry.gaps):
+            start = self._gap(gap, t, sounds_rng, block)
+            speech = synthesize_item(
+                item.category,
+                rng_for(seed, pattern, STREAM_SPEECH, entry_no, r),
+                RATE_HZ,
+            )
+            last = r == len(entry.gaps) - 1
+            if entry.action == "false_start" and r == 0:
+                sound = false_start(
+                    speech, np.random.default_rng(entry.false_start_rng_seed)
+                )
+                kind = "false_start"
+            else:
+                sound = Sound(speech.signal, speech.opening, speech.rounding)
+                kind = "full"
+            on, off = sound_span(sound.signal, RATE_HZ)
+            n = sound.signal.shape[0]
+            block.sounds.append((start, sound))
+            block.readings.append(
+                ReadingPlan(
+                    index + (r if entry.action == "repeat" else 0),
+                    entry.item_id,
+                    kind,
+                    start,
+                    n,
+                    start + on,
+                    start + off,
+                    last,
+                )
+            )
+            if last:
+                margin_in = cut_rng.uniform(0.1, 0.25)
+                margin_out = cut_rng.uniform(0.1, 0.25)
+                tc_in = self.origin + math.floor((start / RATE_HZ - margin_in) / FRAME_S)
+                tc_out = self.origin + math.ceil(
+                    ((start + n) / RATE_HZ + margin_out) / FRAME_S
+                )
+                block.items.append(
+                    ItemPlan(
+                        entry.item_id, item.category, self.take, start, n, tc_in, tc_out
+                    )
+                )
+            t = start + n
+        block.end = t
+        return block
+
+    def _gap(self, gap: Gap, t: int, rng: np.random.Generator, block: _Block) -> int:
+        """Place the gap's noises after sample ``t``; the next reading's start sample."""
+
+        def s(lo: float, hi: float) -> int:
+            return round(rng.uniform(lo, hi) * RATE_HZ)
+
+        cursor = t
+        placed = False
+        for kind in ("smack", gap.extra):
+            if kind and (kind != "smack" or gap.smack):
+                cursor += s(0.12, 0.3)
+                sound = MAKERS[kind](rng, RATE_HZ)
+                self._noise(block, kind, cursor, sound)
+                cursor += sound.signal.shape[0]
+                placed = True
+        lead, tail = s(0.1, 0.25), s(0.1, 0.25)
+        breath_sound = MAKERS["breath"](rng, RATE_HZ) if gap.breath else None
+        need = cursor + (lead if placed else 0)
+        if breath_sound is not None:
+            need = cursor + lead + breath_sound.signal.shape[0] + tail
+        start = max(t + round(gap.pause_s * RATE_HZ), need)
+        if breath_sound is not None:
+            self._noise(
+                block, "breath", start - tail - breath_sound.signal.shape[0], breath_sound
+            )
+        return start
+
+    @staticmethod
+    def _noise(block: _Block, kind: str, start: int, sound: Sound) -> None:
+        on, off = sound_span(sound.signal, RATE_HZ)
+        block.sounds.append((start, sound))
+        block.noises.append(NoisePlan(kind, start + on, start + off))
+
+    def commit(self, block: _Block) -> None:
+        """Keep a laid-out entry."""
+        self.sounds += sorted(block.sounds, key=lambda p: p[0])
+        self.script += block.script
+        self.readings += block.readings
+        self.noises += sorted(block.noises, key=lambda n: n.onset_sample)
+        self.items += block.items
+        self.end = block.end
+
+
+def _sample_scripts(
+    pattern: str, items: str, inventory: dict[str, Item]
+) -> tuple[tuple[tuple[str, str, str], ...], ...] | None:
+    if items != "sample":
+        return None  # "all": split on the fly by duration
+    scripts = SAMPLE_SCRIPTS[pattern]
+    missing = [e[0] for take in scripts for e in take if e[0] not in inventory]
+    if missing:
+        raise CorpusError(
+            f"the sample session reads items {', '.join(missing)}, which the "
+            "inventory lacks"
+        )
+    return scripts
 
 
 def _distinct(rng: np.random.Generator, used: set[int]) -> int:

@@ -8,6 +8,7 @@ DESIGN.md plus ``truth/`` (see :mod:`corpus_tools.sample.truth`)::
     <out>/<pattern>/dat/<pattern>_tape1.wav   48 kHz 16-bit stereo, drifting clock
     <out>/<pattern>/takes.tsv             take, dv, c3d, dat (relative to the pattern dir)
     <out>/<pattern>/cuts.tsv              item_id, take, tc_in, tc_out (drop-frame)
+    <out>/<pattern>/script.tsv            take, item_id in reading order
     <out>/truth/...
 
 Timing. Each pattern is one timecode timeline (frame ``n`` at ``n * 1001 / 30000`` s).
@@ -72,6 +73,8 @@ from corpus_tools.sample.plan import (
 )
 from corpus_tools.sample.render import FaceRenderer
 from corpus_tools.sample.truth import (
+    NOISES_COLUMNS,
+    READINGS_COLUMNS,
     MarkerTruthWriter,
     pose_table,
     write_json,
@@ -305,7 +308,45 @@ def _generate_pattern(
             for it in t.items
         ],
     )
+    write_tsv(
+        pdir / "script.tsv",
+        ("take", "item_id"),
+        [(t.name, item_id) for t in plan.takes for item_id in t.script],
+    )
+    _write_reading_truth(root / "truth" / pattern, plan)
     return plan
+
+
+def _write_reading_truth(truth_dir: Path, plan: PatternPlan) -> None:
+    """``readings.tsv`` and ``noises.tsv`` of a pattern (see :mod:`.truth`)."""
+    readings: list[tuple[object, ...]] = []
+    noises: list[tuple[object, ...]] = []
+    for take in plan.takes:
+        t0 = plan.take_start_rel_s(take)
+        for r in take.readings:
+            skipped = r.kind == "skipped"
+            readings.append(
+                (
+                    take.name,
+                    r.script_index,
+                    r.item_id,
+                    r.kind,
+                    "" if skipped else r.onset_sample / RATE_HZ - t0,
+                    "" if skipped else r.offset_sample / RATE_HZ - t0,
+                    int(r.valid),
+                )
+            )
+        for n in take.noises:
+            noises.append(
+                (
+                    take.name,
+                    n.kind,
+                    n.onset_sample / RATE_HZ - t0,
+                    n.offset_sample / RATE_HZ - t0,
+                )
+            )
+    write_tsv(truth_dir / "readings.tsv", READINGS_COLUMNS, readings)
+    write_tsv(truth_dir / "noises.tsv", NOISES_COLUMNS, noises)
 
 
 def _generate_take(
@@ -515,6 +556,7 @@ def _write_session_truth(root: Path, truth: SessionTruth, layout: Layout) -> Non
                     "tape": tape.name,
                     "offset_s": offset,
                     "items": items,
+                    "script": list(take.script),
                 }
             )
     write_tsv(

@@ -13,6 +13,15 @@
   ``mocap_frame`` (int32), ``marker`` (string), ``x, y, z`` (float64, mm; the true
   noiseless position, in the head frame for head and face markers and in the neck frame
   for neck markers) and ``occluded`` (bool: NaN in the C3D);
+* ``<pattern>/readings.tsv``: one row per reading and per skipped script entry, in
+  order: ``take``, ``script_index`` (0-based row of the take in ``script.tsv``),
+  ``item_id``, ``kind`` (``full``, ``false_start`` or ``skipped``), ``onset_s`` and
+  ``offset_s`` (true speech onset and offset, s since the take's first DV frame on the
+  video clock, from :func:`corpus_tools.sample.events.sound_span`; empty when
+  skipped) and ``valid`` (1 for the last complete reading of the item in the take,
+  the one ``cuts.tsv`` cuts; else 0);
+* ``<pattern>/noises.tsv``: ``take``, ``kind`` (``breath``, ``smack``, ``cough``,
+  ``creak``), ``onset_s``, ``offset_s`` (same clock and definition);
 * ``session.json``: seed, speaker, frames and timing conventions, every take (timecodes,
   frame counts, items with their speech times) and every tape.
 """
@@ -30,6 +39,16 @@ from scipy.spatial.transform import Rotation
 
 from corpus_tools.atomic import atomic_path, write_text_atomic
 
+READINGS_COLUMNS = (
+    "take",
+    "script_index",
+    "item_id",
+    "kind",
+    "onset_s",
+    "offset_s",
+    "valid",
+)
+NOISES_COLUMNS = ("take", "kind", "onset_s", "offset_s")
 _POSE_COLUMNS = ("qw", "qx", "qy", "qz", "tx", "ty", "tz")
 
 

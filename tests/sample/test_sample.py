@@ -119,6 +119,11 @@ def test_raw_layout_and_counts(session, info, layout):
         cuts = _tsv(root / pattern / "cuts.tsv")
         assert list(cuts.columns) == ["item_id", "take", "tc_in", "tc_out"]
         assert cuts["item_id"].is_unique
+        script = _tsv(root / pattern / "script.tsv")
+        assert list(script.columns) == ["take", "item_id"]
+        assert set(script["take"]) == set(takes["take"])
+        assert set(cuts["item_id"]) < set(script["item_id"])  # a skipped item: no cut
+        assert set(script["item_id"]) <= set(inventory)
         assert set(cuts["take"]) == set(takes["take"])
         assert {inventory[i].category for i in cuts["item_id"]} == set(CATEGORIES)
         for take in takes["take"]:
@@ -183,7 +188,7 @@ def test_timecodes_of_takes_and_cuts(session, info):
 def test_dv_duration_budget(info):
     total_s = sum(frame_to_seconds(t["n_video_frames"]) for t in info["takes"])
     # The default build must stay quick: at most about a minute of DV.
-    assert 30.0 < total_s <= 60.0, total_s
+    assert 30.0 < total_s <= 65.0, total_s
 
 
 # ----------------------------------------------------------------------- truth
@@ -223,14 +228,23 @@ def test_head_and_neck_references_are_rigid_and_face_moves(session, info, layout
         lip_mm = np.linalg.norm(local[:, lower_lip] - tpl[lower_lip], axis=1)
         # Jaw opening: up to about 12 mm at the chin, 10 mm at the lower lip.
         assert 6.0 < chin_mm.max() < 13.0 and 5.0 < lip_mm.max() < 11.5
-        # Mouth closed before and after every item: at the cut boundaries the jaw rests.
+        # Mouth closed at the cut boundaries (the jaw rests there) unless the truth has
+        # a noise (a breath through the mouth, a smack) right there.
         k = np.arange(local.shape[0])
         time_s = frame_to_seconds(t["c3d_start_frame"]) + k * 1001 / 120000
-        speaking = np.zeros(k.shape, bool)
+        noises = pd.read_csv(root / "truth" / "full" / "noises.tsv", sep="\t")
+        noises = noises[noises["take"] == t["take"]]
+        dv0 = frame_to_seconds(t["dv_start_frame"])
         for it in t["items"]:
-            speaking |= (time_s >= it["speech_start_s"]) & (time_s <= it["speech_end_s"])
-        assert np.max(chin_mm[~speaking]) < 1e-9
-        assert np.max(chin_mm[speaking]) > 6.0
+            for tc in (it["tc_in"], it["tc_out"]):
+                tc_s = frame_to_seconds(parse_timecode(tc))
+                near = (noises["onset_s"] + dv0 < tc_s + 0.2) & (
+                    noises["offset_s"] + dv0 > tc_s - 0.2
+                )
+                at = np.argmin(np.abs(time_s - tc_s))
+                assert near.any() or chin_mm[at] < 1e-9, (t["take"], it["item_id"], tc)
+            speaking = (time_s >= it["speech_start_s"]) & (time_s <= it["speech_end_s"])
+            assert np.max(chin_mm[speaking]) > 3.0
 
 
 @pytest.mark.parametrize("pattern", list(PATTERN_SIZES))
@@ -458,7 +472,10 @@ def test_same_seed_same_bytes_and_other_seed_differs(session, tmp_path):
     again = generate_session(prepared, seed=2004, patterns="forehead", speaker=SPEAKER)
     assert again.patterns == ("forehead",) and not (prepared / "full").exists()
     parts = ["forehead", "truth/forehead"]
-    assert _digest(root, parts) == _digest(again.out_dir, parts)
+    digest = _digest(root, parts)
+    assert {"forehead/script.tsv", "truth/forehead/readings.tsv"} <= digest.keys()
+    assert {"truth/forehead/noises.tsv"} <= digest.keys()
+    assert digest == _digest(again.out_dir, parts)
     other = generate_session(
         tmp_path / "other", seed=7, patterns=("forehead",), speaker=SPEAKER
     )

@@ -11,6 +11,12 @@ for _sid, _spk in SPEAKERS.items():
             f"sample_{_sid}"
         output:
             sample_outputs(_sid),
+            script=[f"{_spk['raw']}/{p}/script.tsv" for p in _spk["patterns"]],
+            readings=[
+                f"{_spk['raw']}/truth/{p}/{t}.tsv"
+                for p in _spk["patterns"]
+                for t in ("readings", "noises")
+            ],
             truth=f"{_spk['raw']}/truth/session.json",
         log:
             f"logs/sample/{_sid}.log",
