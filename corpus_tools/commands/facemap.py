@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
+from corpus_tools.reuse import ReuseStore, file_identity, file_sha256, fingerprint
 from corpus_tools.textio import record_items
 
 if TYPE_CHECKING:  # the heavy modules are imported when the command runs
@@ -90,6 +91,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     )
     parser.add_argument(
         "--face-dir", type=Path, help="directory for <item>.parquet and .glb"
+    )
+    parser.add_argument(
+        "--reuse-dir",
+        type=Path,
+        help="keep the face files here by fingerprint and reuse those of unchanged "
+        "markers files (corpus_tools.reuse; default: map every utterance)",
     )
     parser.add_argument("--summary", type=Path, help="per-utterance records (JSON list)")
     parser.add_argument(
@@ -215,9 +222,27 @@ def run(args: argparse.Namespace) -> int:
         args.max_components,
         provenance,
     )
-    records = []
-    for summary in _map_all(job, list(args.markers), args.jobs):
-        records.append(summary.as_record())
+    store = ReuseStore(args.reuse_dir)
+    shared = [
+        "facemap", provenance, args.max_error_mm, args.max_components,
+        None if args.reference is None else file_sha256(args.reference),
+        file_sha256(args.layout),
+    ]  # fmt: skip
+    kept: dict[Path, dict[str, object]] = {}
+    keys: dict[Path, str] = {}
+    for path in args.markers:
+        keys[path] = fingerprint(*shared, path.stem, file_identity(path))
+        record = store.fetch_record(keys[path], path.stem)
+        if record is not None and store.fetch(keys[path], _face_files(job, path)):
+            kept[path] = record
+    todo = [p for p in args.markers if p not in kept]
+    for path in kept:
+        print(f"{kept[path]['utterance_id']}: unchanged, reused", file=sys.stderr)
+    mapped: dict[Path, dict[str, object]] = {}
+    for path, summary in zip(todo, _map_all(job, todo, args.jobs), strict=True):
+        mapped[path] = summary.as_record()
+        store.keep(keys[path], _face_files(job, path))
+        store.keep_record(keys[path], path.stem, mapped[path])
         print(
             f"{summary.utterance_id}: K={summary.face_pca_components} "
             f"rms={summary.face_recon_rms_mm:.4f} mm "
@@ -225,8 +250,18 @@ def run(args: argparse.Namespace) -> int:
             + ("" if summary.within_bound else f" ABOVE THE BOUND {args.max_error_mm} mm"),
             file=sys.stderr,
         )
+    store.prune()
+    records = [kept[p] if p in kept else mapped[p] for p in args.markers]
     write_text_atomic(args.summary, json.dumps(records, indent=2, sort_keys=True) + "\n")
     return 0
+
+
+def _face_files(job: _Job, markers: Path) -> dict[str, Path]:
+    """The face files one markers file maps to (kind -> path, for the reuse store)."""
+    return {
+        "face": job.face_dir / f"{markers.stem}.parquet",
+        "face_glb": job.face_dir / f"{markers.stem}.glb",
+    }
 
 
 def _single_blas_thread() -> None:

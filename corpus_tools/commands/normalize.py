@@ -13,6 +13,7 @@ input.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 from pathlib import Path
@@ -25,6 +26,7 @@ from corpus_tools.headmotion.normalize import (
     write_products,
 )
 from corpus_tools.headmotion.reference import load_reference
+from corpus_tools.reuse import ReuseStore, file_identity, file_sha256, fingerprint
 from corpus_tools.session.layout import PATTERNS, read_layout
 from corpus_tools.textio import record_items
 
@@ -95,6 +97,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="the take's segment record: its items' clips <clips-dir>/<item>.c3d",
     )
     p.add_argument("--clips-dir", metavar="DIR", help="with --segment-records")
+    p.add_argument(
+        "--reuse-dir",
+        metavar="DIR",
+        help="keep the products here by fingerprint and reuse those of unchanged clips "
+        "(corpus_tools.reuse; default: normalize every clip)",
+    )
     p.add_argument("clips", nargs="*", metavar="CLIP.c3d")
     p.set_defaults(func=run)
     return p
@@ -153,13 +161,29 @@ def run(args: argparse.Namespace) -> int:
             Path(out_dir).mkdir(parents=True, exist_ok=True)
     summaries = []
     started = time.perf_counter()
+    store = ReuseStore(args.reuse_dir)
+    # what every clip's products depend on besides the clip itself
+    shared = [
+        "normalize", args.speaker, args.pattern, dataclasses.asdict(config),
+        file_sha256(args.reference), file_sha256(args.layout),
+    ]  # fmt: skip
     for number, (item, clip) in enumerate(items.items(), start=1):
         utterance_id = f"{args.speaker}-{args.pattern}-{item}"
+        finals = {"headpose": Path(args.headpose_dir) / f"{item}.parquet"}
+        if has_markers:
+            finals["markers"] = Path(args.markers_dir) / f"{item}.parquet"
+        key = fingerprint(*shared, item, file_identity(clip))
+        kept = store.fetch_record(key, item)
+        if kept is not None and store.fetch(key, finals):
+            summaries.append(kept)
+            print(f"[{number}/{len(items)}] {utterance_id}: unchanged, reused", flush=True)
+            continue
         result = normalize_trial(clip, lay, reference, config, utterance_id=utterance_id)
-        markers_path = Path(args.markers_dir) / f"{item}.parquet" if has_markers else None
-        write_products(result, markers_path, Path(args.headpose_dir) / f"{item}.parquet")
+        write_products(result, finals.get("markers"), finals["headpose"])
         summary = result.summary
         summaries.append(summary.to_dict())
+        store.keep(key, finals)
+        store.keep_record(key, item, summaries[-1])
         # one line per clip, flushed: a take job runs for minutes and its log is a file
         rms = "-" if summary.norm_rms_mm is None else f"{summary.norm_rms_mm:.3f} mm"
         print(
@@ -168,5 +192,6 @@ def run(args: argparse.Namespace) -> int:
             f"{time.perf_counter() - started:.1f} s",
             flush=True,
         )
+    store.prune()
     write_text_atomic(args.summary, json.dumps(summaries, indent=1, allow_nan=False) + "\n")
     return 0

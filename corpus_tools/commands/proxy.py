@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 from pathlib import Path
 
@@ -10,6 +11,7 @@ from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
 from corpus_tools.proxy.encode import PRESETS, ProxySettings, encode_proxy
 from corpus_tools.release.index import load_records
+from corpus_tools.reuse import ReuseStore, file_identity, fingerprint
 
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
@@ -38,6 +40,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--crf", type=int, default=ProxySettings.crf)
     p.add_argument("--keyint", type=int, default=ProxySettings.keyint, help="frames")
     p.add_argument("--audio-kbps", type=int, default=ProxySettings.audio_kbps)
+    p.add_argument(
+        "--reuse-dir",
+        help="keep the MP4s here by fingerprint and reuse those of unchanged clips "
+        "(corpus_tools.reuse; default: encode every clip)",
+    )
     p.set_defaults(func=run)
     return p
 
@@ -49,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     )
     data = Path(args.data_dir)
     (data / "video_mp4").mkdir(parents=True, exist_ok=True)
+    store = ReuseStore(args.reuse_dir)
     out = []
     for rec in load_records([args.segment_records]):
         uid = rec["utterance_id"]
@@ -59,18 +67,26 @@ def run(args: argparse.Namespace) -> int:
                 path=args.segment_records,
                 item=uid,
             )
+        video, audio = data / "video" / f"{item}.dv", data / "audio" / f"{item}.wav"
+        final = {"video_mp4": data / "video_mp4" / f"{item}.mp4"}
+        key = fingerprint(
+            "proxy", dataclasses.asdict(settings), item, n,
+            file_identity(video), file_identity(audio),
+        )  # fmt: skip
+        if store.fetch(key, final):
+            print(f"{uid}: unchanged, reused", flush=True)
+            out.append({"utterance_id": uid})
+            continue
         check = encode_proxy(
-            data / "video" / f"{item}.dv",
-            data / "audio" / f"{item}.wav",
-            data / "video_mp4" / f"{item}.mp4",
-            n_frames=n,
-            settings=settings,
+            video, audio, final["video_mp4"], n_frames=n, settings=settings
         )
+        store.keep(key, final)
         print(
             f"{uid}: {check.n_frames} frames, {check.n_audio_samples} audio samples "
             f"(+{check.audio_priming_samples} priming), {check.size_bytes} bytes",
             flush=True,
         )
         out.append({"utterance_id": uid})
+    store.prune()
     write_text_atomic(args.records, json.dumps(out, indent=1) + "\n")
     return 0

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from corpus_tools.atomic import write_text_atomic
 from corpus_tools.errors import CorpusError
+from corpus_tools.reuse import ReuseStore
 from corpus_tools.segment.clips import segment_take
 from corpus_tools.segment.plan import index_by_take, make_plan, plan_json_text, read_plan
 from corpus_tools.session.inventory import read_inventory
@@ -49,6 +50,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="the take's directory: <kind>/<item>.<ext> are written under it",
     )
     parser.add_argument("--records", required=True, help="records JSON to write")
+    parser.add_argument(
+        "--reuse-dir",
+        help="keep the clips here by fingerprint and reuse those of unchanged items "
+        "(corpus_tools.reuse; default: cut every item)",
+    )
     parser.set_defaults(func=run)
     return parser
 
@@ -80,7 +86,15 @@ def run(args: argparse.Namespace) -> int:
     where = args.plan or args.cuts or f"{args.raw_dir}/cuts.tsv"
     for kind in ("video", "audio", "mocap"):  # even for a take without items
         Path(args.out_dir, kind).mkdir(parents=True, exist_ok=True)
-    records = segment_take(plan, args.take, args.raw_dir, args.out_dir, plan_path=where)
+    store = ReuseStore(args.reuse_dir)
+    records = segment_take(
+        plan, args.take, args.raw_dir, args.out_dir, plan_path=where, reuse=store
+    )
     write_text_atomic(args.records, json.dumps(records, indent=1) + "\n")
-    print(f"segmented {len(records)} utterance(s) of take {args.take}")
+    print(
+        f"segmented {len(records)} utterance(s) of take {args.take} "
+        f"({store.reused} unchanged, linked from {args.reuse_dir})"
+        if args.reuse_dir
+        else f"segmented {len(records)} utterance(s) of take {args.take}"
+    )
     return 0

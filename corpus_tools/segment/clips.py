@@ -42,6 +42,7 @@ import numpy as np
 from corpus_tools.errors import CorpusError
 from corpus_tools.io.c3d import read_c3d, write_segment
 from corpus_tools.io.dv import cut_dv, read_frame_timecodes
+from corpus_tools.reuse import ReuseStore, file_identity, fingerprint
 from corpus_tools.segment.audio import cut_dat_audio, write_clip_wav
 from corpus_tools.timecode import FRAMES_PER_DAY, format_timecode
 
@@ -161,8 +162,13 @@ def segment_take(
     out_dir: str | os.PathLike[str],
     *,
     plan_path: Any = None,
+    reuse: ReuseStore | None = None,
 ) -> list[dict[str, Any]]:
     """Write the video, audio and mocap clips of every item of ``take``.
+
+    With a ``reuse`` store, an item whose fingerprint (its plan entry, the identity of
+    the take's DV, C3D and DAT files, the code: :mod:`corpus_tools.reuse`) is stored
+    gets its three clips linked from there instead of cut again.
 
     Parameters
     ----------
@@ -173,9 +179,11 @@ def segment_take(
     raw_dir
         The pattern's raw directory (paths in the plan are relative to it).
     out_dir
-        ``data/<speaker>/<pattern>``; ``video/``, ``audio/``, ``mocap/`` are created.
+        The take's directory; ``video/``, ``audio/``, ``mocap/`` are created.
     plan_path
         For messages.
+    reuse
+        Where unchanged items' clips are kept between runs (None: cut every item).
 
     Returns
     -------
@@ -191,10 +199,17 @@ def segment_take(
     tc = read_frame_timecodes(dv_path)
     for item in items:
         _check_dv_timecodes(tc, item, dv_path)
+    store = ReuseStore(None) if reuse is None else reuse
+    raw_ids = [file_identity(p) for p in (dv_path, c3d_path, dat_path)]
     records = []
     for item in items:
-        _write_item(item, dv_path, c3d_path, dat_path, out_dir)
+        key = fingerprint("segment", item, raw_ids)
+        final = clip_paths(out_dir, item["item_id"])
+        if not store.fetch(key, final):
+            _write_item(item, dv_path, c3d_path, dat_path, out_dir)
+            store.keep(key, final)
         records.append(_record(plan, item))
+    store.prune()
     return records
 
 

@@ -16,7 +16,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "corpus_tools"
 
-BASE = ("errors", "checks", "cpu", "atomic", "timecode", "textio", "products")
+BASE = ("errors", "checks", "cpu", "atomic", "timecode", "textio", "products", "reuse")
 LAYERS = (
     "base",
     "io",

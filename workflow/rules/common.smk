@@ -254,6 +254,12 @@ def take_kind_dirs(speaker, pattern, take, stage):
     return {k: f"{take_dir(speaker, pattern, take)}/{k}" for k in kinds}
 
 
+def reuse_dir(speaker, pattern, take, stage):
+    """Where a take job keeps its files by utterance fingerprint (corpus_tools.reuse): a
+    cache, not an output; a re-run take job links its unchanged utterances from it."""
+    return f"results/reuse/{speaker}/{pattern}/{take}/{stage}"
+
+
 def take_record(speaker, pattern, take, stage):
     """The record a take job writes last (a JSON list, one entry per utterance)."""
     return f"results/{speaker}/{pattern}/records/{take}.{stage}.json"

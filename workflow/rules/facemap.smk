@@ -57,6 +57,8 @@ for _sid, _pat, _take in TAKES:
             mem_mb=1200,
             runtime=60,
         params:
+            # unchanged utterances are linked from here (a cache, not an output)
+            reuse=reuse_dir(_sid, _pat, _take, "facemap"),
             pattern=_pat,
             max_error=config["facemap"]["max_error_mm"],
             max_components=config["facemap"]["max_components"],
@@ -67,4 +69,4 @@ for _sid, _pat, _take in TAKES:
             " --max-error-mm {params.max_error} --max-components {params.max_components}"
             " --jobs {threads} --summary {output.records:q}"
             " --segment-records {input.segment:q} --markers-dir {input.markers:q}"
-            " > {log:q} 2>&1"
+            " --reuse-dir {params.reuse:q} > {log:q} 2>&1"

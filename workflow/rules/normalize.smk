@@ -58,6 +58,8 @@ for _sid, _pat, _take in TAKES:
             mem_mb=3000,
             runtime=60,
         params:
+            # unchanged utterances are linked from here (a cache, not an output)
+            reuse=reuse_dir(_sid, _pat, _take, "normalize"),
             pattern=_pat,
             speaker=_sid,
             markers=flag(
@@ -84,4 +86,4 @@ for _sid, _pat, _take in TAKES:
             " --min-singular-mm {params.min_singular} --pose-smooth-s {params.smooth}"
             " {params.limits} --summary {output.records:q}"
             " --segment-records {input.segment:q} --clips-dir {input.clips:q}"
-            " > {log:q} 2>&1"
+            " --reuse-dir {params.reuse:q} > {log:q} 2>&1"

@@ -25,6 +25,8 @@ for _sid, _pat, _take in TAKES:
             mem_mb=300,
             runtime=120,
         params:
+            # unchanged utterances are linked from here (a cache, not an output)
+            reuse=reuse_dir(_sid, _pat, _take, "proxy"),
             data=lambda w, input: Path(input.video).parent,
             preset=config["proxy"]["preset"],
             crf=config["proxy"]["crf"],
@@ -34,4 +36,4 @@ for _sid, _pat, _take in TAKES:
             "corpus-tools proxy --segment-records {input.segment:q}"
             " --data-dir {params.data:q} --records {output.records:q}"
             " --preset {params.preset} --crf {params.crf} --keyint {params.keyint}"
-            " --audio-kbps {params.audio_kbps} > {log:q} 2>&1"
+            " --audio-kbps {params.audio_kbps} --reuse-dir {params.reuse:q} > {log:q} 2>&1"

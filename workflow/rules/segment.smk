@@ -74,6 +74,8 @@ for _sid, _pat, _take in TAKES:
             mem_mb=500,
             runtime=60,
         params:
+            # unchanged utterances are linked from here (a cache, not an output)
+            reuse=reuse_dir(_sid, _pat, _take, "segment"),
             take=_take,
             cuts=take_cuts(_sid, _pat, _take),
             inventory=take_inventory(_sid, _pat, _take),
@@ -86,4 +88,4 @@ for _sid, _pat, _take in TAKES:
             " --speaker {params.speaker:q} --pattern {params.pattern:q}"
             " --cuts {input.cuts:q} --inventory {input.inventory:q}"
             " --probe {input.probe:q} --sync {input.sync:q} --raw-dir {params.raw:q}"
-            " --out-dir {params.out:q} --records {output.records:q} > {log:q} 2>&1"
+            " --out-dir {params.out:q} --records {output.records:q} --reuse-dir {params.reuse:q} > {log:q} 2>&1"
