@@ -60,9 +60,16 @@ def code_fingerprint() -> str:
     return _CODE
 
 
-def file_identity(path: str | os.PathLike[str]) -> list[int]:
-    """``[device, inode, size, mtime_ns]`` of a file: a new file has a new identity."""
-    st = os.stat(path)
+def file_identity(path: str | os.PathLike[str]) -> list[int] | None:
+    """``[device, inode, size, mtime_ns]`` of a file: a new file has a new identity.
+
+    None for a missing file (nothing is stored under it: the stage then reads the file
+    and reports it missing in its own words).
+    """
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
     return [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns]
 
 
