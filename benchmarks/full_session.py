@@ -472,6 +472,12 @@ def _family(rel: Path) -> str:
     return parts[2]  # <speaker>/<pattern>/<family>/<take>.tsv
 
 
+def _cpu(fig: dict[str, Any], name: str) -> str:
+    """The median CPU seconds of a quick command, as printed ("-" if not recorded)."""
+    cpu = fig["parse"].get("cpu_s", {}).get(name)
+    return "-" if cpu is None else f"{cpu:.2f} s"
+
+
 def _output_bytes(path: Path) -> int:
     """Size of a declared output: a file, or the files of a ``directory()`` output."""
     if path.is_file():
@@ -878,12 +884,18 @@ def print_report(fig: dict[str, Any]) -> None:
         ),
         ("snakemake --version (startup)", f"{fig['parse']['version_s']:.2f} s"),
         ("snakemake --list-rules (parse)", f"{fig['parse']['list_rules_s']:.2f} s"),
-        ("snakemake -n, nothing built (parse + DAG)", f"{fig['parse']['dry_run_s']:.2f} s"),
-        ("snakemake -n, all built", f"{fig['parse']['dry_run_built_s']:.2f} s"),
+        (
+            "snakemake -n, nothing built (parse + DAG)",
+            f"{fig['parse']['dry_run_s']:.2f} s ({_cpu(fig, 'dry_run')} CPU)",
+        ),
+        (
+            "snakemake -n, all built",
+            f"{fig['parse']['dry_run_built_s']:.2f} s ({_cpu(fig, 'dry_run_built')} CPU)",
+        ),
         (
             "no-op rebuild",
-            f"{fig['noop']['wall_s']:.2f} s "
-            f"({'nothing to be done' if fig['noop']['nothing_to_do'] else 'RAN JOBS'})",
+            f"{fig['noop']['wall_s']:.2f} s ({_cpu(fig, 'noop')} CPU, "
+            f"{'nothing to be done' if fig['noop']['nothing_to_do'] else 'RAN JOBS'})",
         ),
     ]
     for key in ("incremental", "ten_cuts"):
@@ -1120,11 +1132,15 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
         cmd = [sm, *extra]
         return run(cmd, cwd=wf, env=env, log=logs / f"{name}.log", poller=poller)
 
+    quick_cpu: dict[str, float] = {}
+
     def repeated(name: str, *extra: str) -> tuple[RunResult, float, list[float]]:
-        """Run a quick command ``--repeat`` times: the last result, median and all times."""
+        """Run a quick command ``--repeat`` times: the last result, median and all times
+        (the median CPU seconds, user + system of the tree, go to ``quick_cpu``)."""
         results = [snake(f"{name}.{i}", *extra) for i in range(args.repeat)]
         for result in results:
             _check(result, f"snakemake {' '.join(extra)}")
+        quick_cpu[name] = sorted(r.cpu_s for r in results)[len(results) // 2]
         times = sorted(r.wall_s for r in results)
         return results[-1], times[len(times) // 2], [r.wall_s for r in results]
 
@@ -1141,6 +1157,7 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
         "all_s": {"version": version_all, "list_rules": list_all, "dry_run": dry_all},
         "dry_run_jobs": planned.get("total"),
         "rules": len(Path(lst.log).read_text().split()),
+        "cpu_s": quick_cpu,  # median CPU s per quick command (filled as they run)
     }
 
     # the full build
