@@ -24,6 +24,7 @@ COMMANDS = (
     "sample",
     "probe",
     "sync",
+    "tape-drift",
     "plan",
     "propose-cuts",
     "review-cuts",

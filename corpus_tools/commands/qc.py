@@ -75,6 +75,13 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="per-take segment, normalize and facemap record files",
     )
     p.add_argument("--sync", required=True, nargs="+", metavar="SYNC.json")
+    p.add_argument(
+        "--tape-fits",
+        nargs="*",
+        default=[],
+        metavar="TAPE.json",
+        help="tape drift fits (`corpus-tools tape-drift`): each take checked on its tape",
+    )
     p.add_argument("--coverage", metavar="COVERAGE.tsv", help="from `corpus-tools plan`")
     p.add_argument(
         "--takes-dir",
@@ -118,7 +125,7 @@ def run(args: argparse.Namespace) -> int:
     has_markers = args.pattern != "forehead"
     lay = read_layout(args.layout).for_pattern(args.pattern)
     rows = qc.load_utterance_rows(args.records)
-    syncs = qc.load_sync_rows(args.sync)
+    syncs = qc.with_tape_fits(qc.load_sync_rows(args.sync), args.tape_fits)
     coverage = read_coverage(args.coverage) if args.coverage else None
     if not rows:
         raise CorpusError("the record files hold no utterance", path=args.records[0])

@@ -137,6 +137,8 @@ def write_sync_table(
         "confidence (PSR)",
         "coarse PSR",
         "take length (s)",
+        "tape drift (ppm)",
+        "drift vs tape (SE)",
         "jumps and timecode breaks",
     )
     cells = [
@@ -154,11 +156,16 @@ def write_sync_table(
             ("num", _fmt(r.confidence, 2)),
             ("num", _fmt(r.coarse_psr, 2)),
             ("num", _fmt(r.video_duration_s, 1)),
+            ("num", _fmt(r.tape_drift_ppm, 2)),
+            (
+                "num",
+                _fmt(r.drift_vs_tape_se, 1) + (" (flagged)" if r.drift_flagged else ""),
+            ),
             ("text", "; ".join(r.jumps) or "none"),
         ]
         for r in rows
     ]
-    warn = [r.windows_rejected > r.windows_used for r in rows]
+    warn = [r.windows_rejected > r.windows_used or bool(r.drift_flagged) for r in rows]
     if rows:
         drifts = [r.drift_ppm for r in rows]
         summary = (
@@ -166,7 +173,9 @@ def write_sync_table(
             f"largest residual {max(r.residual_rms_ms for r in rows):.4f} ms; "
             f"{sum(r.windows_rejected for r in rows)} of "
             f"{sum(r.windows_used + r.windows_rejected for r in rows)} windows rejected; "
-            f"{sum(len(r.jumps) for r in rows)} jumps and timecode breaks."
+            f"{sum(len(r.jumps) for r in rows)} jumps and timecode breaks; "
+            f"{sum(bool(r.drift_flagged) for r in rows)} takes whose drift disagrees "
+            "with their tape's."
         )
     else:
         summary = "No takes."
@@ -176,8 +185,11 @@ def write_sync_table(
         "take. Confidence: median peak-to-sidelobe ratio (PSR) of the used windows; "
         "coarse PSR: the check of the take's position on the tape. Jumps: where the "
         "lag line steps (a DAT dropout or deck pause; a DV timecode break, the take "
-        "synced as its timecode runs); a cut across one is refused. Rows with more "
-        "windows rejected than used are tinted."
+        "synced as its timecode runs); a cut across one is refused. Tape drift: one "
+        "drift fitted over every take of the DAT tape; drift vs tape: how many of the "
+        "take's own standard errors its drift lies from it (beyond 3: flagged, left "
+        "out of the tape's fit). Rows with more windows rejected than used, or "
+        "flagged, are tinted."
     )
     write_text_atomic(path, _page(title, summary, header, cells, warn, note))
 

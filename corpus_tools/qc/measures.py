@@ -40,7 +40,7 @@ from __future__ import annotations
 import functools
 import os
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -112,6 +112,10 @@ class SyncRow:
         One line per jump of the take's lag line, in time order (:func:`jump_lines`):
         DAT jumps (a dropout, a pause of the deck) and DV timecode breaks; empty for a
         continuous take.
+    tape_drift_ppm, drift_vs_tape_se, drift_flagged
+        The take's tape (``corpus-tools tape-drift``): the tape's drift (ppm), how many
+        of the take's own standard errors its drift lies from it, and whether that is
+        beyond :data:`corpus_tools.sync.DISAGREE_SE` (None: no tape fit given).
     """
 
     take: str
@@ -127,6 +131,9 @@ class SyncRow:
     coarse_psr: float | None
     video_duration_s: float
     jumps: tuple[str, ...] = ()
+    tape_drift_ppm: float | None = None
+    drift_vs_tape_se: float | None = None
+    drift_flagged: bool | None = None
 
     @property
     def drift_over_take_ms(self) -> float:
@@ -213,7 +220,7 @@ def load_sync_rows(paths: Iterable[str | os.PathLike[str]]) -> list[SyncRow]:
             raise CorpusError(
                 f"not a sync result: missing field(s) {', '.join(missing)}", path=path
             )
-        numbers = {k: _number(data[k], k, path) for k in _SYNC_NUMBERS}
+        numbers: dict[str, Any] = {k: _number(data[k], k, path) for k in _SYNC_NUMBERS}
         coarse = data.get("coarse_psr")
         rows.append(
             SyncRow(
@@ -227,6 +234,47 @@ def load_sync_rows(paths: Iterable[str | os.PathLike[str]]) -> list[SyncRow]:
             )
         )
     return sorted(rows, key=lambda r: r.take)
+
+
+def with_tape_fits(
+    rows: Sequence[SyncRow], paths: Iterable[str | os.PathLike[str]]
+) -> list[SyncRow]:
+    """``rows`` with their tape's drift check from tape fits (``corpus-tools
+    tape-drift --out``); a take on no given tape keeps None.
+
+    Raises
+    ------
+    CorpusError
+        A tape fit that is not JSON, lacks a field, or lists a take twice.
+    """
+    by_take: dict[str, tuple[float, dict[str, Any]]] = {}
+    for path in paths:
+        data = read_json(path, "tape fit")
+        if not isinstance(data, dict) or not isinstance(data.get("takes"), list):
+            raise CorpusError("not a tape fit: no list of takes", path=path)
+        drift = _number(data.get("drift_ppm"), "drift_ppm", path)
+        for t in data["takes"]:
+            take = str(t.get("take"))
+            if take in by_take:
+                raise CorpusError(f"take {take!r} is in two tape fits", path=path)
+            by_take[take] = (drift, t)
+    out = []
+    for r in rows:
+        if r.take not in by_take:
+            out.append(r)
+            continue
+        drift, t = by_take[r.take]
+        out.append(
+            replace(
+                r,
+                tape_drift_ppm=drift,
+                drift_vs_tape_se=_number(
+                    t.get("disagreement_se"), "disagreement_se", r.take
+                ),
+                drift_flagged=bool(t.get("flagged")),
+            )
+        )
+    return out
 
 
 @dataclass(frozen=True)

@@ -5,7 +5,8 @@ parts are private modules, one concept each: ``_params`` (parameters, result, re
 ``_audio`` (sources), ``_stream`` (streaming filters), ``_gcc`` (GCC-PHAT),
 ``_coarse`` (coarse tape search), ``_fit`` (robust fit, joint tape fit), ``_jumps``
 (piecewise sync of a lag line that jumps), ``_driver``, and ``_runs``
-(:func:`estimate_sync_runs`: a take whose DV timecode breaks, synced as its runs).
+(:func:`estimate_sync_runs`: a take whose DV timecode breaks, synced as its runs) and
+``_tape`` (:func:`fit_tape`: one drift over the takes of a tape, each take checked).
 ``figure`` draws the lag line for the QC report (imports matplotlib: not imported here).
 """
 
@@ -20,17 +21,22 @@ from corpus_tools.sync._params import (
     SyncResult,
 )
 from corpus_tools.sync._runs import estimate_sync_runs
+from corpus_tools.sync._tape import DISAGREE_SE, TakeOnTape, TapeFit, fit_tape
 
 __all__ = [
     "BLOCK_FRAMES",
+    "DISAGREE_SE",
     "ArrayAudio",
     "AudioSource",
     "RunSync",
     "SyncParams",
     "SyncRefusedError",
     "SyncResult",
+    "TakeOnTape",
+    "TapeFit",
     "WavAudio",
     "estimate_sync",
     "estimate_sync_runs",
+    "fit_tape",
     "fit_tape_drift",
 ]

@@ -8,7 +8,7 @@ instants). A fit the data cannot support raises :class:`SyncRefusedError`.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -261,6 +261,24 @@ class SyncResult:
     def dat_time_s(self, t_video_s: float) -> float:
         """DAT time (s) of video time ``t_video_s`` (s from the take's first frame)."""
         return self.offset_at_s(t_video_s) + (1.0 + self.drift_ppm * 1e-6) * t_video_s
+
+    @classmethod
+    def from_json_dict(cls, doc: dict[str, Any]) -> SyncResult:
+        """The result that :meth:`to_json_dict` wrote (None back to NaN, lists to
+        tuples); unknown keys are ignored, missing ones take their defaults."""
+        names = {f.name for f in fields(cls)}
+        kw: dict[str, Any] = {}
+        for k, v in doc.items():
+            if k not in names:
+                continue
+            if k == "runs":
+                v = tuple(RunSync(**r) for r in v)
+            elif isinstance(v, list):
+                v = tuple(math.nan if x is None else x for x in v)
+            elif v is None:
+                v = math.nan
+            kw[k] = v
+        return cls(**kw)
 
     def to_json_dict(self) -> dict[str, object]:
         """A JSON-ready dict: tuples as lists, non-finite floats (unmeasured) as None."""

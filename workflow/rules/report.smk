@@ -49,6 +49,10 @@ rule qc:
             "results/{{speaker}}/{{pattern}}/sync/{take}.json",
             take=takes_of(w.speaker, w.pattern),
         ),
+        tapes=lambda w: expand(
+            "results/{{speaker}}/{{pattern}}/sync/tape/{tape}.json",
+            tape=tapes_of(w.speaker, w.pattern),
+        ),
         coverage="results/{speaker}/{pattern}/coverage.tsv",
         layout=lambda w: SPEAKERS[w.speaker]["layout"],
         summaries=lambda w: expand(
@@ -126,6 +130,7 @@ rule qc:
     shell:
         "corpus-tools qc --speaker {wildcards.speaker:q} --pattern {wildcards.pattern:q}"
         " --layout {input.layout:q} --records {input.records:q} --sync {input.syncs:q}"
+        " --tape-fits {input.tapes:q}"
         " --coverage {input.coverage:q} --take-summaries {input.summaries:q}"
         " --takes-dir {params.data:q}"
         " --max-gap-s {params.max_gap} --out-dir {params.out:q} > {log:q} 2>&1"

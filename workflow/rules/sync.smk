@@ -35,3 +35,40 @@ rule sync:
         " --max-residual-ms {params.max_residual} --min-windows {params.min_windows}"
         " --acoustic-delay-s {params.delay}"
         " --out {output.json:q} --figure {output.figure:q} > {log:q} 2>&1"
+
+
+def tapes_of(speaker, pattern):
+    """The DAT tapes (file stems) that a pattern's takes were recorded on."""
+    return sorted({Path(t["dat"]).stem for t in SESSION[speaker][pattern].values()})
+
+
+def tape_syncs(speaker, pattern, tape):
+    """The sync results of the takes recorded on one DAT tape."""
+    return [
+        f"results/{speaker}/{pattern}/sync/{take}.json"
+        for take, t in SESSION[speaker][pattern].items()
+        if Path(t["dat"]).stem == tape
+    ]
+
+
+# One job per DAT tape: one drift over its takes' syncs; a take that disagrees is flagged.
+rule fit_tape_drift:
+    input:
+        syncs=lambda w: tape_syncs(w.speaker, w.pattern, w.tape),
+    output:
+        "results/{speaker}/{pattern}/sync/tape/{tape}.json",
+    log:
+        "logs/{speaker}/{pattern}/sync/tape/{tape}.log",
+    benchmark:
+        "results/benchmarks/{speaker}/{pattern}/sync/tape/{tape}.tsv"
+    wildcard_constraints:
+        tape="[A-Za-z0-9][A-Za-z0-9_.-]*",
+    threads: 1
+    resources:
+        mem_mb=500,
+        runtime=10,
+    params:
+        window=config["sync"]["window_s"],
+    shell:
+        "corpus-tools tape-drift {input.syncs:q} --window-s {params.window}"
+        " --out {output:q} > {log:q} 2>&1"
