@@ -15,7 +15,7 @@ import itertools
 import math
 import os
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -50,6 +50,32 @@ runs lie on one clock line; a take with longer gaps (or a timecode that goes bac
 synced run by run."""
 
 _MIN_RUN_WINDOWS = 2  # windows of the one line a run must hold for the line to be its
+
+
+@dataclass(frozen=True)
+class _Take:
+    """A take given as its timecode runs, against its tape: what every step needs."""
+
+    run_audio: Callable[[int], Iterable[np.ndarray]]
+    runs: Sequence[TimecodeRun]
+    dd: np.ndarray  # the tape's envelope
+    source: AudioSource
+    rate_hz: int
+    params: SyncParams
+    take: str
+    dat_name: str
+
+    def sync(self, audio: Iterable[np.ndarray]) -> SyncResult:
+        """:func:`estimate_sync` of ``audio`` against the tape (its envelope reused)."""
+        video = _read_video(audio, self.rate_hz, self.params)
+        _check_windows(video, self.rate_hz, self.params, self.take, self.dat_name)
+        return _sync_with_retry(
+            video, self.dd, self.source, self.rate_hz, self.params, self.take,
+            self.dat_name,
+        )  # fmt: skip
+
+    def refuse(self, message: str) -> SyncRefusedError:
+        return _refuse(message, self.take, self.dat_name)
 
 
 def _label(run: TimecodeRun) -> str:
@@ -112,10 +138,9 @@ def estimate_sync_runs(
     params = params or SyncParams()
     source, dat_name = _open_tape(dat, rate_hz, params, dat_name)
     dd = _source_envelope(source, rate_hz, params)
+    tk = _Take(run_audio, runs, dd, source, rate_hz, params, take, dat_name)
     if len(runs) == 1:
-        video = _read_video(run_audio(0), rate_hz, params)
-        _check_windows(video, rate_hz, params, take, dat_name)
-        return _sync_with_retry(video, dd, source, rate_hz, params, take, dat_name)
+        return tk.sync(run_audio(0))
     steps = [
         timecode_step(a.tc_end_frame - 1, b.tc_first_frame)
         for a, b in itertools.pairwise(runs)
@@ -124,17 +149,15 @@ def estimate_sync_runs(
     first_reason = ""
     if all(s > 1 for s in steps) and gap_s <= MAX_FILL_S:
         try:
-            return _on_one_line(
-                run_audio, runs, dd, source, rate_hz, params, take, dat_name
-            )
+            return _on_one_line(tk)
         except SyncRefusedError as exc:
             first_reason = f"as one timecode line: {exc.message}; "
     try:
-        return _run_by_run(run_audio, runs, dd, source, rate_hz, params, take, dat_name)
+        return _run_by_run(tk)
     except SyncRefusedError as exc:
         if not first_reason:
             raise
-        raise _refuse(f"{first_reason}run by run: {exc.message}", take, dat_name) from None
+        raise tk.refuse(f"{first_reason}run by run: {exc.message}") from None
 
 
 def _timeline_starts(runs: Sequence[TimecodeRun]) -> list[int]:
@@ -167,20 +190,10 @@ def _run_of(t: float, starts_s: Sequence[float]) -> int:
     return max(0, int(np.searchsorted(np.asarray(starts_s), t, side="right")) - 1)
 
 
-def _on_one_line(
-    run_audio: Callable[[int], Iterable[np.ndarray]],
-    runs: Sequence[TimecodeRun],
-    dd: np.ndarray,
-    source: AudioSource,
-    rate_hz: int,
-    params: SyncParams,
-    take: str,
-    dat_name: str,
-) -> SyncResult:
+def _on_one_line(tk: _Take) -> SyncResult:
     """Method step 1: the runs laid on the timecode timeline and synced as one take."""
-    video = _read_video(_timeline_audio(run_audio, runs, rate_hz), rate_hz, params)
-    _check_windows(video, rate_hz, params, take, dat_name)
-    res = _sync_with_retry(video, dd, source, rate_hz, params, take, dat_name)
+    runs = tk.runs
+    res = tk.sync(_timeline_audio(tk.run_audio, runs, tk.rate_hz))
     tl = [frame_to_seconds(f) for f in _timeline_starts(runs)]
     file_s = [frame_to_seconds(r.dv_first_frame) for r in runs]
     shift = [a - b for a, b in zip(tl, file_s, strict=True)]  # timeline - file time
@@ -191,11 +204,9 @@ def _on_one_line(
         end = tl[i] + frame_to_seconds(run.n_frames)
         n_used = int(np.sum(used & (times >= tl[i]) & (times < end)))
         if n_used < _MIN_RUN_WINDOWS:
-            raise _refuse(
+            raise tk.refuse(
                 f"timecode run {i + 1} of {len(runs)} ({_label(run)}) has {n_used} "
-                f"windows on the take's clock line, need {_MIN_RUN_WINDOWS}",
-                take,
-                dat_name,
+                f"windows on the take's clock line, need {_MIN_RUN_WINDOWS}"
             )
     ratio = 1.0 + res.drift_ppm * 1e-6
     ends = [tl[i] + frame_to_seconds(r.n_frames) for i, r in enumerate(runs)]
@@ -269,35 +280,23 @@ def _on_one_line(
         res,
         window_times_s=tuple(float(t) for t in times - shifts),
         window_lags_s=tuple(float(y) for y in np.array(res.window_lags_s) + shifts),
-        video_duration_s=audio_samples_for_frames(n_frames, rate_hz) / rate_hz,
+        video_duration_s=audio_samples_for_frames(n_frames, tk.rate_hz) / tk.rate_hz,
         jumps=tuple(jumps),
         runs=tuple(run_info),
         runs_fit="one_line",
     )
 
 
-def _run_by_run(
-    run_audio: Callable[[int], Iterable[np.ndarray]],
-    runs: Sequence[TimecodeRun],
-    dd: np.ndarray,
-    source: AudioSource,
-    rate_hz: int,
-    params: SyncParams,
-    take: str,
-    dat_name: str,
-) -> SyncResult:
+def _run_by_run(tk: _Take) -> SyncResult:
     """Method step 2: each run synced alone, then one drift and an offset per segment."""
+    runs, params, rate_hz = tk.runs, tk.params, tk.rate_hz
     results = []
     for i, run in enumerate(runs):
         where = f"timecode run {i + 1} of {len(runs)} ({_label(run)})"
         try:
-            video = _read_video(run_audio(i), rate_hz, params)
-            _check_windows(video, rate_hz, params, take, dat_name)
-            results.append(
-                _sync_with_retry(video, dd, source, rate_hz, params, take, dat_name)
-            )
+            results.append(tk.sync(tk.run_audio(i)))
         except SyncRefusedError as exc:
-            raise _refuse(f"{where}: {exc.message}", take, dat_name) from None
+            raise tk.refuse(f"{where}: {exc.message}") from None
     # groups: (run, DAT segment of the run), in time order
     rows_t, rows_y, rows_g, first_group = [], [], [], []
     n_groups = 0
@@ -328,12 +327,10 @@ def _run_by_run(
         ]
         rms_ms = float(np.sqrt(np.mean(rk**2))) * 1e3 if rk.size else math.nan
         if not rms_ms <= params.max_residual_ms:
-            raise _refuse(
+            raise tk.refuse(
                 f"timecode run {i + 1} of {len(runs)} ({_label(run)}): residual RMS "
                 f"{rms_ms:.3f} ms on the runs' shared clock exceeds "
-                f"{params.max_residual_ms} ms; the runs disagree on the tape's clock",
-                take,
-                dat_name,
+                f"{params.max_residual_ms} ms; the runs disagree on the tape's clock"
             )
 
     def file_offset(g: int, i: int) -> float:  # picture offset of group g, file time

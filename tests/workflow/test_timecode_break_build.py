@@ -63,10 +63,11 @@ def rebuilt(sample_build: Path, tmp_path_factory) -> dict:
 
 def test_the_take_with_dropped_frames_is_cut_as_the_clean_one(rebuilt):
     work, clean = rebuilt["work"], rebuilt["clean_build"]
-    data = f"results/data/SAMPLE/{PATTERN}"
-    plan = json.loads((work / f"results/SAMPLE/{PATTERN}/plan.json").read_text())
-    items = next(t for t in plan["takes"] if t["take"] == TAKE)["items"]
-    assert {it["dv_first_frame"] >= rebuilt["k"] for it in items} == {False, True}
+    data = f"results/takes/SAMPLE/{PATTERN}/{TAKE}"
+    record = f"results/SAMPLE/{PATTERN}/records/{TAKE}.segment.json"
+    items = json.loads((work / record).read_text())
+    after = rebuilt["truth"]["dv_start_frame"] + rebuilt["k"] + DROP
+    assert {parse_timecode(it["tc_in"]) >= after for it in items} == {False, True}
     for it in items:
         for kind, ext in (("video", "dv"), ("mocap", "c3d")):
             path = f"{data}/{kind}/{it['item_id']}.{ext}"
