@@ -186,7 +186,7 @@ def test_a_cut_across_the_break_is_refused_by_item_and_timecode(broken, tmp_path
     raw = broken["raw"]
     rows = read_table(raw / "cuts.tsv")
     first, k = broken["truth"]["dv_start_frame"], broken["k"]
-    rows[0]["tc_out"] = format_timecode(first + k + DROP + 5)
+    rows[0]["tc_out"] = format_timecode(first + k + DROP + 1)  # one frame past it
     item = rows[0]["item_id"]
     original = (raw / "cuts.tsv").read_text()
     try:
