@@ -15,6 +15,7 @@ include: "workflow/rules/cluster.smk"
 include: "workflow/rules/sample.smk"
 include: "workflow/rules/probe.smk"
 include: "workflow/rules/sync.smk"
+include: "workflow/rules/propose.smk"
 include: "workflow/rules/segment.smk"
 include: "workflow/rules/normalize.smk"
 include: "workflow/rules/facemap.smk"
@@ -30,3 +31,4 @@ rule all:
         release_receipt(),
         qc_outputs(),
         viewer_pages(),
+        review_outputs(),

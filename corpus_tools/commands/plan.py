@@ -29,6 +29,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     parser.add_argument("--raw-dir", required=True, help="the pattern's raw directory")
     parser.add_argument("--speaker", required=True)
     parser.add_argument("--pattern", required=True)
+    parser.add_argument(
+        "--cuts", help="the cut table (default <raw-dir>/cuts.tsv; e.g. a merged list)"
+    )
     parser.add_argument("--inventory", required=True, help="config/inventory.tsv")
     parser.add_argument("--probe", nargs="+", default=[], help="per-take probe JSON files")
     parser.add_argument("--sync", nargs="+", default=[], help="per-take sync JSON files")
@@ -53,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
         inventory=inventory,
         probes=index_by_take(args.probe, "probe", ("pattern", "dv", "c3d", "dat")),
         syncs=index_by_take(args.sync, "sync", ("offset_s", "drift_ppm")),
+        cuts_path=args.cuts,
     )
     # the coverage table is written whatever the mode: it is the report of what is missing
     write_text_atomic(args.coverage_out, coverage_tsv(plan.coverage))

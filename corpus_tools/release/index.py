@@ -32,6 +32,10 @@ filled_fraction    float64   fraction of marker samples filled by spline
 video_path …       string    paths relative to ``data/``, null when the file is absent
 =================  ========  =====================================================
 
+A take cut from proposals (:mod:`corpus_tools.propose`) adds ``cut_proposed`` (bool),
+``cut_confidence`` (float64, 0..1) and ``cut_flags`` (string) as such columns (below);
+utterances cut from a hand-typed or reviewed list have null there.
+
 Record keys not listed above (normalization residuals such as ``head_rms_mm_median``)
 become columns after the declared ones, sorted by name, with a type fixed by the name or
 the values: a unit among the ``_``-separated words of the name (``s``, ``ms``, ``mm``,

@@ -117,8 +117,64 @@ def _check_raw_files(tables, row):
             )
 
 
+REVIEWED_CUTS = "config/cuts"
+"""Reviewed cut lists: config/cuts/<speaker>/<pattern>.tsv (corpus-tools review-cuts)."""
+
+
+def _cut_rows(path):
+    return _read_rows(path, "../schemas/cuts.schema.yaml", ("item_id",))
+
+
+def _choose_cut_sources(sid, spk, pattern, tables, takes):
+    """Per take, the first cut table that lists it: the reviewed list, the raw cuts.tsv,
+    then the proposals of the takes script.tsv lists (corpus_tools.propose.cutsource).
+    Sets each take's "source", "table", "items" and "cuts" (its rows, a param of its
+    segment job: an edit re-runs the takes whose rows changed)."""
+    raw = f"{spk['raw']}/{pattern}"
+    candidates = [
+        ("reviewed", Path(REVIEWED_CUTS) / sid / f"{pattern}.tsv", None),
+        ("raw", tables / "cuts.tsv", f"{raw}/cuts.tsv"),
+    ]
+    found = False
+    for source, path, table in candidates:
+        if not path.is_file():
+            continue
+        found = True
+        for row in _cut_rows(path):
+            take = takes.get(row["take"])
+            if source == "reviewed" and take is None:
+                raise CorpusError(
+                    f"take {row['take']!r} is not in {tables / 'takes.tsv'}",
+                    path=path,
+                    item=f"line {row['_line']}",
+                )
+            if take is None or take["source"] not in (None, source):
+                continue  # a raw row naming an unknown take: refused by its plan job
+            take["source"], take["table"] = source, table or str(path)
+            take["items"].append(row["item_id"])
+            take["cuts"].append(f"{row['item_id']} {row['tc_in']} {row['tc_out']}")
+    script = tables / "script.tsv"
+    if script.is_file():
+        found = True
+        for row in _read_rows(script, "../schemas/script.schema.yaml", ("take",)):
+            take = takes.get(row["take"])
+            if take is not None and take["source"] in (None, "proposed"):
+                take["source"] = "proposed"
+                take["table"] = (
+                    f"results/{sid}/{pattern}/proposed/{row['take']}.cuts.tsv"
+                )
+            # a row naming an unknown take is refused, with its line, by propose-cuts
+    if not found:
+        raise CorpusError(
+            f"no cut list for pattern {pattern}: {raw}/cuts.tsv, {raw}/script.tsv (the "
+            f"cuts are then proposed) or {REVIEWED_CUTS}/{sid}/{pattern}.tsv",
+            path=Path("config/speakers") / f"{sid}.yaml",
+        )
+
+
 def _load_session():
-    """SESSION[speaker][pattern][take] = {"dv", "c3d", "dat", "items", "cuts"}."""
+    """SESSION[speaker][pattern][take] = {"dv", "c3d", "dat", "items", "cuts", "source",
+    "table"}."""
     session = {}
     for sid, spk in SPEAKERS.items():
         session[sid] = {}
@@ -135,18 +191,16 @@ def _load_session():
                         path=tables / "takes.tsv",
                         item=f"line {row['_line']}",
                     )
-                takes[row["take"]] = {**row, "items": [], "cuts": []}
+                takes[row["take"]] = {
+                    **row,
+                    "items": [],
+                    "cuts": [],
+                    "source": None,
+                    "table": None,
+                }
                 if "sample" not in spk:
                     _check_raw_files(tables, row)
-            for row in _read_rows(
-                tables / "cuts.tsv", "../schemas/cuts.schema.yaml", ("item_id",)
-            ):
-                if row["take"] in takes:
-                    takes[row["take"]]["items"].append(row["item_id"])
-                    takes[row["take"]]["cuts"].append(
-                        f"{row['item_id']} {row['tc_in']} {row['tc_out']}"
-                    )
-                # a cut naming an unknown take is reported, with its line, by the plan job
+            _choose_cut_sources(sid, spk, pattern, tables, takes)
             session[sid][pattern] = takes
     return session
 
@@ -220,10 +274,44 @@ def take_cuts(speaker, pattern, take):
     return ", ".join(SESSION[speaker][pattern][take]["cuts"])
 
 
+def cut_source(speaker, pattern, take):
+    """Where a take's cuts come from: "reviewed", "raw", "proposed" or None (no cuts)."""
+    return SESSION[speaker][pattern][take]["source"]
+
+
 def take_cut_table(speaker, pattern, take):
-    """The cut table a take's segment job reads (an ordinary input: it may be a job's
-    output, e.g. a proposed cut list, as well as the raw directory's cuts.tsv)."""
-    return f"{raw_dir(speaker, pattern)}/cuts.tsv"
+    """The cut table a take's segment job reads (an ordinary input: the reviewed list,
+    the raw cuts.tsv, or the take's proposed cuts written by its propose job)."""
+    table = SESSION[speaker][pattern][take]["table"]
+    # a take no table lists has no cuts: the pattern's merged list (none of its rows)
+    return table or f"results/{speaker}/{pattern}/cuts.tsv"
+
+
+def cut_takes(speaker, pattern):
+    """The takes of a pattern that some cut table lists (the merged list's sources)."""
+    return [t for t in takes_of(speaker, pattern) if cut_source(speaker, pattern, t)]
+
+
+def proposed_takes(speaker, pattern):
+    """The takes of a pattern whose cuts are proposed."""
+    return [
+        t
+        for t in takes_of(speaker, pattern)
+        if cut_source(speaker, pattern, t) == "proposed"
+    ]
+
+
+def propose_settings(speaker):
+    """The speaker's propose: settings with the schema's defaults (pre/post roll, s)."""
+    return {
+        "pre_roll_s": 0.15,
+        "post_roll_s": 0.2,
+        **SPEAKERS[speaker].get("propose", {}),
+    }
+
+
+def proposed_dir(speaker, pattern):
+    return f"results/{speaker}/{pattern}/proposed"
 
 
 TAKE_KINDS = {
@@ -290,11 +378,27 @@ def has_face(pattern):
 
 
 def record_files():
-    """Per-take JSON records that the release merges into the utterance index."""
+    """Per-take JSON records that the release merges into the utterance index (and, for
+    a take cut from proposals, its cut record: cut_proposed, cut_confidence, cut_flags).
+    """
     return [
         take_record(sid, pattern, take, stage)
         for sid, pattern, take in TAKES
         for stage in take_stages(pattern)
+    ] + [
+        take_record(sid, pattern, take, "cuts")
+        for sid, pattern, take in TAKES
+        if cut_source(sid, pattern, take) == "proposed"
+    ]
+
+
+def review_outputs():
+    """The review table of every pattern with proposed takes (rule all asks for them)."""
+    return [
+        f"{proposed_dir(sid, pattern)}/review.html"
+        for sid, patterns in SESSION.items()
+        for pattern in patterns
+        if proposed_takes(sid, pattern)
     ]
 
 

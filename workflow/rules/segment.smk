@@ -5,7 +5,8 @@
 rule plan:
     input:
         takes=lambda w: f"{raw_dir(w.speaker, w.pattern)}/takes.tsv",
-        cuts=lambda w: f"{raw_dir(w.speaker, w.pattern)}/cuts.tsv",
+        # each take's rows from its own table (reviewed list, raw cuts.tsv, proposals)
+        cuts="results/{speaker}/{pattern}/cuts.tsv",
         inventory=config["inventory"],
         probes=lambda w: expand(
             "results/{{speaker}}/{{pattern}}/probe/{take}.json",
@@ -31,8 +32,8 @@ rule plan:
         coverage=lambda w: SPEAKERS[w.speaker].get("coverage", "error"),
     shell:
         "corpus-tools plan --raw-dir {params.raw:q} --speaker {wildcards.speaker:q}"
-        " --pattern {wildcards.pattern:q} --inventory {input.inventory:q}"
-        " --probe {input.probes:q} --sync {input.syncs:q} --coverage {params.coverage:q}"
+        " --pattern {wildcards.pattern:q} --cuts {input.cuts:q}"
+        " --inventory {input.inventory:q} --probe {input.probes:q} --sync {input.syncs:q} --coverage {params.coverage:q}"
         " --out {output.plan:q} --coverage-out {output.coverage:q} > {log:q} 2>&1"
 
 

@@ -46,3 +46,23 @@ properties:
     properties:
       mesh: {type: string}
       placement: {type: string}
+  propose:
+    type: object
+    additionalProperties: false
+    description: >-
+      cut proposals (corpus-tools propose-cuts), used for the takes that neither a
+      reviewed list (config/cuts/<speaker>/<pattern>.tsv) nor the raw cuts.tsv covers
+    default: {}
+    properties:
+      pre_roll_s:
+        type: number
+        minimum: 0
+        maximum: 5
+        default: 0.15
+        description: seconds a cut holds before the detected speech onset
+      post_roll_s:
+        type: number
+        minimum: 0
+        maximum: 5
+        default: 0.2
+        description: seconds a cut holds after the detected speech offset
