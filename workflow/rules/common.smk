@@ -372,6 +372,20 @@ def takes_of(speaker, pattern):
     return list(SESSION[speaker][pattern])
 
 
+def tapes_of(speaker, pattern):
+    """The DAT tapes (file stems) that a pattern's takes were recorded on."""
+    return sorted({Path(t["dat"]).stem for t in SESSION[speaker][pattern].values()})
+
+
+def tape_syncs(speaker, pattern, tape):
+    """The sync results of the takes recorded on one DAT tape."""
+    return [
+        f"results/{speaker}/{pattern}/sync/{take}.json"
+        for take, t in SESSION[speaker][pattern].items()
+        if Path(t["dat"]).stem == tape
+    ]
+
+
 def has_face(pattern):
     """The forehead pattern measures head motion only: no face markers, no face mesh."""
     return pattern != "forehead"

@@ -37,20 +37,6 @@ rule sync:
         " --out {output.json:q} --figure {output.figure:q} > {log:q} 2>&1"
 
 
-def tapes_of(speaker, pattern):
-    """The DAT tapes (file stems) that a pattern's takes were recorded on."""
-    return sorted({Path(t["dat"]).stem for t in SESSION[speaker][pattern].values()})
-
-
-def tape_syncs(speaker, pattern, tape):
-    """The sync results of the takes recorded on one DAT tape."""
-    return [
-        f"results/{speaker}/{pattern}/sync/{take}.json"
-        for take, t in SESSION[speaker][pattern].items()
-        if Path(t["dat"]).stem == tape
-    ]
-
-
 # One job per DAT tape: one drift over its takes' syncs; a take that disagrees is flagged.
 rule fit_tape_drift:
     input:
