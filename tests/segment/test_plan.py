@@ -249,12 +249,12 @@ CUT_CASES = {
     "outside-dv-take": (  # starts 20 frames before the take's DV (C3D starts 8 before)
         lambda r: r[1].__setitem__(2, "01:28:23;24"),
         r"cut \[01:28:23;24, \S+\) is outside its DV take .*full_t1.dv, which covers "
-        r"\[01:28:24;14, 01:28:31;26\)",
+        r"\[01:28:24;14, 01:28:33;05\)",
         2,
     ),
     "runs-past-dv-take": (
-        lambda r: r[3].__setitem__(3, "01:28:32;00"),
-        r"runs past the end of its DV take .*full_t1.dv at 01:28:31;26",
+        lambda r: r[3].__setitem__(3, "01:28:33;20"),
+        r"runs past the end of its DV take .*full_t1.dv at 01:28:33;05",
         4,
     ),
     "extra-column": (
@@ -282,7 +282,7 @@ def test_sample_truth_matches_the_edge_cases(truth):
     """The DV spans used above are the sample's (so the cases stay meaningful)."""
     t1 = next(t for t in truth["takes"] if t["take"] == "full_t1")
     assert t1["dv_start_tc"] == "01:28:24;14"
-    assert format_timecode(t1["dv_start_frame"] + t1["n_video_frames"]) == "01:28:31;26"
+    assert format_timecode(t1["dv_start_frame"] + t1["n_video_frames"]) == "01:28:33;05"
     assert format_timecode(t1["c3d_start_frame"]) == "01:28:24;06"
 
 
@@ -365,11 +365,12 @@ def test_cut_outside_its_c3d_trial_is_refused(tables, inventory, inputs):
     short = tables.parent / "short.probe.json"
     short.write_text(json.dumps(doc))
     end = format_timecode(src.start_tc_frame + keep // 4)
+    tc_in, tc_out = _rows(tables / "cuts.tsv")[3][2:4]  # s001, the take's last cut
     err = _refused(
         tables,
         inventory,
         ([short, probes[1]], syncs),
-        rf"cut \[01:28:30;11, 01:28:31;05\) is outside its C3D trial .*full_t1.c3d, "
+        rf"cut \[{tc_in}, {tc_out}\) is outside its C3D trial .*full_t1.c3d, "
         rf"which fully covers \[01:28:24;06, {end}\)",
     )
     assert err.path == str(tables / "cuts.tsv") and err.item == "line 4, item s001"
@@ -378,7 +379,7 @@ def test_cut_outside_its_c3d_trial_is_refused(tables, inventory, inputs):
 def test_cut_outside_its_dat_tape_is_refused(tables, inventory, inputs, tmp_path):
     probes, syncs = inputs
     doc = json.loads(syncs[1].read_text())
-    doc["offset_s"] = 28.0  # the tape is 29.2 s long: take 2's items run off its end
+    doc["offset_s"] = 1000.0  # far past the tape's end: take 2's first item runs off it
     bad = tmp_path / "late.sync.json"
     bad.write_text(json.dumps(doc))
     err = _refused(
