@@ -97,6 +97,7 @@ def test_layout_edit_reruns_every_job_that_reads_it(work):
     with edited(layout, lambda t: _replace_line(t, "forehead_l_1\t", move)):
         jobs = planned(work)
     every = Counter({"probe": 6, "sync": 6, "plan": 3, "reference": 3, "qc": 3})
+    every += Counter({"fit_tape_drift": 3})  # one DAT tape per pattern, after sync
     every += Counter({"facemap_figure": 2}) + RELEASE_JOBS
     for rule in ("segment", "proxy", "normalize", "qc_take"):
         every += _per_take(rule, TAKES)
