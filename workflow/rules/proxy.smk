@@ -22,7 +22,7 @@ for _sid, _pat, _take in TAKES:
         # ffmpeg runs on one thread (same bytes whatever the machine's core count)
         threads: 1
         resources:
-            mem_mb=300,
+            mem_mb=1000,
             runtime=120,
         params:
             # unchanged utterances are linked from here (a cache, not an output)
