@@ -78,13 +78,20 @@ def _fields(line: str) -> list[str]:
     return next(csv.reader([line], delimiter="\t"))
 
 
-def read_tsv(path: str | PathLike[str], required: Sequence[str]) -> list[dict[str, str]]:
+def read_tsv(
+    path: str | PathLike[str],
+    required: Sequence[str],
+    *,
+    exact: str | None = None,
+) -> list[dict[str, str]]:
     """Return the rows of a TSV as dicts, each with its ``_line`` number.
 
     Cells and header names are stripped of surrounding spaces. Refuses a missing file,
     missing columns, and rows with the wrong number of fields (naming the line and the
     first column too many or too few). Blank lines and lines starting with ``#`` are
-    skipped, but counted.
+    skipped, but counted. ``exact`` names the table (``"script"``) when its columns are
+    exactly ``required``: a header with any other column is then refused too, naming the
+    header's line and the columns it should have.
     """
     path = Path(path)
     lines = [(n, ln) for n, ln in read_lines(path) if ln.strip() and not ln.startswith("#")]
@@ -96,6 +103,14 @@ def read_tsv(path: str | PathLike[str], required: Sequence[str]) -> list[dict[st
     if missing:
         raise CorpusError(
             f"missing column(s) {', '.join(missing)}; header has {', '.join(header)}",
+            path=path,
+            item=f"line {header_no}",
+        )
+    extra = [c for c in header if c not in required]
+    if exact is not None and extra:
+        raise CorpusError(
+            f"unexpected column(s) {', '.join(extra)}; the {exact} has exactly "
+            f"{', '.join(required)}",
             path=path,
             item=f"line {header_no}",
         )

@@ -72,16 +72,7 @@ def read_script(
         malformed or not in the inventory, no rows: one line naming file and line.
     """
     path = Path(path)
-    rows = read_tsv(path, SCRIPT_COLUMNS)
-    if rows:
-        extra = [c for c in rows[0] if c != "_line" and c not in SCRIPT_COLUMNS]
-        if extra:
-            raise CorpusError(
-                f"unexpected column(s) {', '.join(extra)}; the script has exactly "
-                f"{', '.join(SCRIPT_COLUMNS)}",
-                path=path,
-                item="line 1",
-            )
+    rows = read_tsv(path, SCRIPT_COLUMNS, exact="script")
     script: dict[str, list[ScriptRow]] = {}
     for row in rows:
         line = int(row["_line"])

@@ -92,20 +92,6 @@ class Cut:
         return self.tc_out_frame - self.tc_in_frame
 
 
-def _check_columns(
-    rows: list[dict[str, str]], allowed: tuple[str, ...], path: Path
-) -> None:
-    if rows:
-        extra = [c for c in rows[0] if c != "_line" and c not in allowed]
-        if extra:
-            raise CorpusError(
-                f"unexpected column(s) {', '.join(extra)}; the table has exactly "
-                f"{', '.join(allowed)}",
-                path=path,
-                item="line 1",
-            )
-
-
 def _check_relative(value: str, column: str, take: str, path: Path, where: str) -> str:
     """A path inside the pattern directory, with the extension its column needs."""
     if not value:
@@ -138,8 +124,7 @@ def read_takes(path: str | Path) -> dict[str, Take]:
         escaping or wrongly typed path, one DV or C3D file claimed by two takes.
     """
     path = Path(path)
-    rows = read_tsv(path, TAKES_COLUMNS)
-    _check_columns(rows, TAKES_COLUMNS, path)
+    rows = read_tsv(path, TAKES_COLUMNS, exact="table")
     takes: dict[str, Take] = {}
     owner: dict[tuple[str, str], str] = {}
     for row in rows:
@@ -190,8 +175,7 @@ def read_cuts(path: str | Path) -> list[Cut]:
         item.
     """
     path = Path(path)
-    rows = read_tsv(path, CUTS_COLUMNS)
-    _check_columns(rows, CUTS_COLUMNS, path)
+    rows = read_tsv(path, CUTS_COLUMNS, exact="table")
     cuts: list[Cut] = []
     first_line: dict[str, int] = {}
     for row in rows:

@@ -56,6 +56,25 @@ def test_bad_tables_name_file_line_and_column(tmp_path, data, where, what):
         assert f": {where}: " in message
 
 
+@pytest.mark.parametrize(
+    ("data", "where"),
+    [
+        (b"item_id\ttake\tnote\na01\tt1\tx\n", "line 1"),
+        # the header's own line after comments; no rows needed to see the header
+        (b"# session 1\n\nitem_id\tnote\ttake\n", "line 3"),
+    ],
+)
+def test_an_exact_table_refuses_other_columns_on_the_header_line(tmp_path, data, where):
+    path = tmp_path / "script.tsv"
+    path.write_bytes(data)
+    read_tsv(path, ("item_id", "take"))  # other columns are fine when not exact
+    with pytest.raises(CorpusError) as info:
+        read_tsv(path, ("item_id", "take"), exact="script")
+    assert str(info.value) == (
+        f"{path}: {where}: unexpected column(s) note; the script has exactly item_id, take"
+    )
+
+
 def test_directory_and_missing_file_are_refused(tmp_path):
     with pytest.raises(CorpusError, match="is a directory"):
         read_tsv(tmp_path, ("item_id",))
