@@ -44,6 +44,7 @@ from typing import Any, TypedDict
 import numpy as np
 
 from corpus_tools.atomic import atomic_path
+from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.io.c3d import write_c3d
 from corpus_tools.io.dv import write_dv
@@ -148,10 +149,7 @@ class SessionTruth:
 def _check_args(
     out_dir: Path, items: str, patterns: Sequence[str], speaker: str
 ) -> tuple[str, ...]:
-    if items not in ITEMS_CHOICES:
-        raise CorpusError(
-            f"--items must be one of {', '.join(ITEMS_CHOICES)}, got {items!r}"
-        )
+    check_option("--items", items, ITEMS_CHOICES)
     if isinstance(patterns, str):
         patterns = patterns.split(",")
     chosen = [p.strip() for p in patterns if p.strip()]

@@ -494,7 +494,7 @@ def test_refuses_a_non_empty_out_dir_and_bad_arguments(tmp_path, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]  # no temp left behind
     with pytest.raises(CorpusError, match="patterns"):
         generate_session(tmp_path / "a", patterns=("nose",))
-    with pytest.raises(CorpusError, match="items"):
+    with pytest.raises(CorpusError, match="--items 'some' is not one of sample, all"):
         generate_session(tmp_path / "b", items="some")
     with pytest.raises(CorpusError, match="speaker"):
         generate_session(tmp_path / "c", speaker="A:B")
