@@ -69,6 +69,7 @@ __all__ = [
     "iter_dv_audio_range",
     "muxer_audio_samples",
     "probe_dv",
+    "probe_dv_timecodes",
     "read_dv_audio",
     "read_frame_audio_samples",
     "read_frame_timecodes",
@@ -246,12 +247,22 @@ def probe_dv(path: str | os.PathLike[str]) -> DvInfo:
         mid-frame, a wrong frame size, frames without (or with invalid or non-drop-frame)
         timecode.
     """
+    return probe_dv_timecodes(path)[0]
+
+
+def probe_dv_timecodes(path: str | os.PathLike[str]) -> tuple[DvInfo, np.ndarray]:
+    """:func:`probe_dv` and every frame's timecode (:func:`read_frame_timecodes`).
+
+    The description needs every frame's timecode pack (for its discontinuities), so a
+    caller that wants both gets them from one read of the subcode packs. Refusals as
+    :func:`probe_dv`'s.
+    """
     dif = open_dif(path)
     packs, found = dv_dif.timecode_packs(dif)
     tc = dv_dif.decode_timecodes(packs, found, path=dif.path)
     as_packs, as_found = dv_dif.audio_source_packs(dif, 0, min(dif.n_frames, 30))
     rate, channels, bits = dv_dif.audio_format(as_packs, as_found)
-    return DvInfo(
+    info = DvInfo(
         path=dif.path,
         system="NTSC",
         width=WIDTH,
@@ -267,6 +278,7 @@ def probe_dv(path: str | os.PathLike[str]) -> DvInfo:
         audio_bits=bits,
         recording_date=dv_dif.recording_datetime(dif),
     )
+    return info, tc
 
 
 def read_frame_audio_samples(path: str | os.PathLike[str]) -> np.ndarray:

@@ -42,7 +42,7 @@ import numpy as np
 from corpus_tools.checks import check_option
 from corpus_tools.errors import CorpusError
 from corpus_tools.io.c3d import probe_c3d
-from corpus_tools.io.dv import probe_dv, read_frame_timecodes, timecode_step
+from corpus_tools.io.dv import probe_dv_timecodes, timecode_step
 from corpus_tools.io.dv import timecode_runs as dv_timecode_runs
 from corpus_tools.io.wav import probe_wav
 from corpus_tools.session.layout import PATTERNS, Layout, read_layout
@@ -231,12 +231,11 @@ def probe_dv_json(path: str | os.PathLike[str]) -> dict[str, Any]:
     contiguous timecode ``runs`` (:func:`timecode_runs`, with labels) and the timecode
     ``breaks`` between them (:func:`timecode_breaks`; empty for a continuous take)."""
     check_kind(path, "dv")
-    info = probe_dv(path)
+    info, tc = probe_dv_timecodes(path)
     out = _jsonable(dataclasses.asdict(info))
     out["path"] = os.fspath(path)
     out["frame_rate_hz"] = float(info.frame_rate)
     out["duration_s"] = info.duration_s
-    tc = read_frame_timecodes(path)
     runs: list[dict[str, Any]] = []
     for run in timecode_runs(tc):
         runs.append(

@@ -243,6 +243,9 @@ def test_discontinuity_reported(tmp_path, take):
     dv.set_frame_timecodes(path, tc)
     np.testing.assert_array_equal(dv.read_frame_timecodes(path), tc)
     assert dv.probe_dv(path).discontinuities == (20,)
+    info, read = dv.probe_dv_timecodes(path)  # the description and the timecodes written
+    assert info == dv.probe_dv(path)
+    np.testing.assert_array_equal(read, tc)
 
 
 # --------------------------------------------------------------------------- refusals
