@@ -61,3 +61,9 @@ proxy:
   crf: 23
   keyint: 15
   audio_kbps: 192
+
+# Viewer pages (results/viewer/<speaker>-<pattern>.html): a pattern whose media (MP4,
+# face clips, markers) exceed embed_max_mb MB links them in a _files directory beside
+# its page instead of embedding them (a full-size pattern holds about 600 MB)
+viewer:
+  embed_max_mb: 64

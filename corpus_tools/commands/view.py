@@ -1,7 +1,8 @@
 """``corpus-tools view RELEASE_DIR --out DIR``: write the viewer pages of a release.
 
-One self-contained HTML page per speaker and pattern (``DIR/<speaker>-<pattern>.html``,
-see :mod:`corpus_tools.viewer`): pick an utterance and see its MP4 with the corpus
+One offline HTML page per speaker and pattern (``DIR/<speaker>-<pattern>.html``, with
+its media embedded, or for a large pattern in ``DIR/<speaker>-<pattern>_files/``; see
+:mod:`corpus_tools.viewer.page`): pick an utterance and see its MP4 with the corpus
 audio, the face mesh animating from its ``.glb`` and the head-frame marker
 trajectories on one time cursor. Open a page in any browser, offline.
 """
@@ -11,6 +12,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from corpus_tools.viewer import EMBED_MAX_MB
+
 
 def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     """Add the ``view`` sub-command."""
@@ -19,7 +22,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="write one offline HTML viewer page per speaker and pattern of a release",
         description=(
             "Write DIR/<speaker>-<pattern>.html for a release: video with sound, the face "
-            "clip and the marker trajectories on one time cursor, everything embedded."
+            "clip and the marker trajectories on one time cursor, offline."
         ),
     )
     p.add_argument(
@@ -29,6 +32,14 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--speaker", action="append", help="only these speakers (glob; repeat)")
     p.add_argument("--pattern", action="append", help="only these patterns (glob; repeat)")
     p.add_argument("--item", action="append", help="only these items (glob; repeat)")
+    p.add_argument(
+        "--embed-max-mb",
+        type=float,
+        default=EMBED_MAX_MB,
+        help="largest page, in MB of media, that embeds them (default %(default)s); "
+        "a larger one links its media in <speaker>-<pattern>_files/ beside it; "
+        "0: always link",
+    )
     p.add_argument("--verify", action="store_true", help="re-hash the release first")
     p.set_defaults(func=run)
     return p
@@ -48,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
         pattern=args.pattern,
         item=args.item,
         skipped=skipped,
+        embed_max_mb=args.embed_max_mb,
     )
     for path in pages:
         print(path)

@@ -1,14 +1,18 @@
 """The viewer page in headless Chromium (Debian's package), on the sample release.
 
-Each page is loaded with ``#check-all`` (the page loads every utterance once and writes
-a JSON summary into ``#status``); the test reads it from ``--dump-dom``, reads the
-console lines Chromium logs to stderr, and takes a screenshot. Chromium comes from
-Debian (``apt-get install -y chromium``, done by ``.ci/run``); without it the test
-fails in CI and is skipped elsewhere with that instruction.
+Both modes are checked: the embedded page (one file) and the linked page (its media in
+``<page>_files/``, here moved with its page to a directory whose name has a space and
+non-ASCII letters). Each page is loaded with ``#check-all`` (the page loads every
+utterance once and writes a JSON summary into ``#status``); the test reads it from
+``--dump-dom``, reads the console lines Chromium logs to stderr, and takes a
+screenshot. Chromium comes from Debian (``apt-get install -y chromium``, done by
+``.ci/run``); without it the test fails in CI and is skipped elsewhere with that
+instruction.
 """
 
 from __future__ import annotations
 
+import base64
 import html
 import json
 import os
@@ -74,33 +78,86 @@ def pages(sample_release, tmp_path_factory) -> list[Path]:
     written = write_pages(release, out, pattern=["full", "half"])
     for page in written:  # the release's MP4 proxies are what the pages play
         assert '"video_source":"proxy"' in page.read_text()
+        assert not page.with_name(page.stem + "_files").exists()  # embedded: one file
     return written
 
 
-def test_pages_load_without_console_errors_and_durations_agree(
-    chromium, pages, sample_release, tmp_path
+@pytest.fixture(scope="module")
+def linked_pages(sample_release, tmp_path_factory) -> list[Path]:
+    """Pages written linked, then moved with their _files to an awkward directory."""
+    release = open_release(sample_release)
+    out = tmp_path_factory.mktemp("viewer-linked")
+    written = write_pages(release, out / "first", pattern=["full", "half"], embed_max_mb=0)
+    moved = out / "moved here – Überprüfung"
+    shutil.copytree(out / "first", moved)
+    shutil.rmtree(out / "first")
+    return [moved / page.name for page in written]
+
+
+def _status(chromium: str, page: Path, profile: Path) -> tuple[dict, list[str]]:
+    """Load the page with #check-all: its status JSON and the console lines."""
+    result = _run(
+        chromium,
+        profile,
+        "--enable-logging=stderr",
+        "--v=0",
+        "--virtual-time-budget=30000",
+        "--dump-dom",
+        page.as_uri() + "#check-all",
+    )
+    assert result.returncode == 0, result.stderr[-2000:]
+    found = re.search(r'<pre id="status">(.*?)</pre>', result.stdout, re.S)
+    assert found, "the page wrote no status"
+    console = [
+        line
+        for line in result.stderr.splitlines()
+        if ":CONSOLE" in line and not DRIVER_NOTE.search(line)
+    ]
+    return json.loads(html.unescape(found.group(1))), console
+
+
+def test_linked_page_holds_no_media_and_its_files_are_the_release_s(
+    linked_pages, sample_release
 ):
     release = open_release(sample_release)
-    for n, page in enumerate(pages):
-        result = _run(
-            chromium,
-            tmp_path / f"profile{n}",
-            "--enable-logging=stderr",
-            "--v=0",
-            "--virtual-time-budget=30000",
-            "--dump-dom",
-            page.as_uri() + "#check-all",
+    for page in linked_pages:
+        text = page.read_text()
+        assert "data:video/mp4" not in text and len(text) < 2_000_000
+        files = page.with_name(page.stem + "_files")
+        ids = [u.utterance_id for u in release.utterances(pattern=page.stem.split("-")[1])]
+        assert sorted(p.name for p in files.iterdir()) == sorted(
+            f"{i}.{ext}" for i in ids for ext in ("js", "mp4")
         )
-        assert result.returncode == 0, result.stderr[-2000:]
-        found = re.search(r'<pre id="status">(.*?)</pre>', result.stdout, re.S)
-        assert found, "the page wrote no status"
-        status = json.loads(html.unescape(found.group(1)))
+        for uid in ids:
+            utt = release[uid]
+            assert (files / f"{uid}.mp4").read_bytes() == utt.mp4_path.read_bytes()
+            script = (files / f"{uid}.js").read_text()
+            found = re.fullmatch(r"corpusViewerMedia\((\".*?\"),(.*)\);\n", script, re.S)
+            assert found and json.loads(found.group(1)) == uid
+            media = json.loads(found.group(2))
+            assert base64.b64decode(media["glb"]) == utt.path("face_glb").read_bytes()
+            xyz = np.frombuffer(base64.b64decode(media["markers"]["xyz"]), dtype="<f4")
+            truth = utt.markers().points_mm.astype("<f4")
+            np.testing.assert_array_equal(xyz.reshape(truth.shape), truth)
+
+
+def test_linked_page_without_its_files_says_so(chromium, linked_pages, tmp_path):
+    alone = tmp_path / linked_pages[0].name
+    shutil.copyfile(linked_pages[0], alone)
+    status, _ = _status(chromium, alone, tmp_path / "profile")
+    assert status["ready"] and len(status["errors"]) == 1, status
+    assert "needs its _files directory beside it" in status["errors"][0]
+
+
+@pytest.mark.parametrize("mode", ["embedded", "linked"])
+def test_pages_load_without_console_errors_and_durations_agree(
+    chromium, mode, request, sample_release, tmp_path
+):
+    release = open_release(sample_release)
+    pages = request.getfixturevalue("pages" if mode == "embedded" else "linked_pages")
+    for n, page in enumerate(pages):
+        status, console = _status(chromium, page, tmp_path / f"profile{n}")
         assert status["ready"] and status["errors"] == [], status["errors"]
-        console = [
-            line
-            for line in result.stderr.splitlines()
-            if ":CONSOLE" in line and not DRIVER_NOTE.search(line)
-        ]
         assert console == [], console
         ids = [u.utterance_id for u in release.utterances(pattern=page.stem.split("-")[1])]
         assert sorted(c["id"] for c in status["checked"]) == sorted(ids)

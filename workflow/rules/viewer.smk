@@ -15,6 +15,7 @@ rule viewer:
             category="Viewer",
             labels={"speaker": "{speaker}", "pattern": "{pattern}"},
         ),
+        files=directory("results/viewer/{speaker}-{pattern}_files"),
     log:
         "logs/viewer/{speaker}-{pattern}.log",
     benchmark:
@@ -29,6 +30,9 @@ rule viewer:
     params:
         release=f"{config['corpus'].get('root', 'corpus')}/{RELEASE_NAME}",
         out=lambda w, output: Path(output[0]).parent,
+        embed_max_mb=config["viewer"]["embed_max_mb"],
     shell:
         "corpus-tools view {params.release:q} --out {params.out:q}"
-        " --speaker {wildcards.speaker:q} --pattern {wildcards.pattern:q} > {log:q} 2>&1"
+        " --speaker {wildcards.speaker:q} --pattern {wildcards.pattern:q}"
+        " --embed-max-mb {params.embed_max_mb} > {log:q} 2>&1"
+        " && mkdir -p {output.files:q}"

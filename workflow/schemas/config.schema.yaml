@@ -99,3 +99,16 @@ properties:
       crf: {type: integer, minimum: 0, maximum: 51, default: 23}
       keyint: {type: integer, minimum: 1, default: 15}
       audio_kbps: {type: integer, minimum: 16, maximum: 512, default: 192}
+  viewer:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      embed_max_mb:
+        description: >-
+          largest viewer page, in MB of media (MP4 proxies, face clips, markers), that
+          holds its media itself; a larger pattern's page links them in
+          results/viewer/<speaker>-<pattern>_files/ beside it (0: always link)
+        type: number
+        minimum: 0
+        default: 64

@@ -1,6 +1,9 @@
-// The corpus viewer: one pattern's utterances, embedded in the page as JSON
-// (#corpus-data: MP4 as a data URI, the face .glb and the head-frame markers as
-// base64). One time cursor, the video's currentTime, drives everything: the face
+// The corpus viewer: one pattern's utterances, listed in the page as JSON
+// (#corpus-data). An embedded page holds each utterance's media there (MP4 as a data
+// URI, the face .glb and the head-frame markers as base64); a linked page holds URLs
+// relative to itself: the MP4, and a script that calls corpusViewerMedia(id, media)
+// with the glb and markers, loaded when the utterance is picked (only the current
+// utterance's media are kept). One time cursor, the video's currentTime, drives everything: the face
 // mixer is set to it and the marker plots draw the mocap frame at it.
 // #status holds a JSON summary (load errors, durations) for automated checks.
 (function () {
@@ -21,6 +24,32 @@
   const faceCanvas = document.getElementById("face");
   const frontCanvas = document.getElementById("front");
   const plotCanvas = document.getElementById("plot");
+
+  // --- a linked page's media: one <script> per utterance (works from file://)
+  const waiting = {};
+  let held = null;  // the utterance whose loaded media are held
+  window.corpusViewerMedia = (id, media) => { const done = waiting[id]; if (done) done(media); };
+  function media(u) {
+    if (!u.media) return Promise.resolve();  // embedded
+    if (held === u) return Promise.resolve();
+    return new Promise((resolve, reject) => {
+      const tag = document.createElement("script");
+      const finish = () => { delete waiting[u.id]; tag.remove(); };
+      waiting[u.id] = (m) => {
+        finish();
+        if (held) { delete held.glb; delete held.markers; }
+        Object.assign(u, m);
+        held = u;
+        resolve();
+      };
+      tag.onerror = () => {
+        finish();
+        reject(new Error(u.id + ": could not load " + u.media + " (a linked page needs its _files directory beside it)"));
+      };
+      tag.src = u.media;
+      document.head.appendChild(tag);
+    });
+  }
 
   function bytes(b64) {
     const s = atob(b64);
@@ -191,6 +220,7 @@
   async function load(i) {
     const u = data.utterances[i];
     textEl.textContent = u.text ? "“" + u.text + "”" : u.category;
+    await media(u);
     cur = prepareMarkers(u);
     const [vd, cd] = await Promise.all([loadVideo(u), loadGlb(u)]);
     cursor.max = cd; cursor.step = u.mocap_period_s; cursor.value = 0;
