@@ -83,6 +83,7 @@ def read_tsv(
     required: Sequence[str],
     *,
     exact: str | None = None,
+    optional: Sequence[str] = (),
 ) -> list[dict[str, str]]:
     """Return the rows of a TSV as dicts, each with its ``_line`` number.
 
@@ -90,8 +91,8 @@ def read_tsv(
     missing columns, and rows with the wrong number of fields (naming the line and the
     first column too many or too few). Blank lines and lines starting with ``#`` are
     skipped, but counted. ``exact`` names the table (``"script"``) when its columns are
-    exactly ``required``: a header with any other column is then refused too, naming the
-    header's line and the columns it should have.
+    exactly ``required`` (and those of ``optional`` it has): a header with any other
+    column is then refused too, naming the header's line and the columns it should have.
     """
     path = Path(path)
     lines = [(n, ln) for n, ln in read_lines(path) if ln.strip() and not ln.startswith("#")]
@@ -106,11 +107,12 @@ def read_tsv(
             path=path,
             item=f"line {header_no}",
         )
-    extra = [c for c in header if c not in required]
+    extra = [c for c in header if c not in required and c not in optional]
     if exact is not None and extra:
+        also = f" and optionally {', '.join(optional)}" if optional else ""
         raise CorpusError(
             f"unexpected column(s) {', '.join(extra)}; the {exact} has exactly "
-            f"{', '.join(required)}",
+            f"{', '.join(required)}{also}",
             path=path,
             item=f"line {header_no}",
         )

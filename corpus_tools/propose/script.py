@@ -1,7 +1,9 @@
 """The teleprompter script of a pattern: ``<raw>/<pattern>/script.tsv``.
 
 A studio writes one row per prompt shown to the speaker, in reading order: ``take``
-(a take of ``takes.tsv``) and ``item_id`` (an inventory id). An item may appear twice
+(a take of ``takes.tsv``), ``item_id`` (an inventory id) and, optionally, ``text``: what
+the teleprompter showed (kana, one character per mora, is what the proposer's duration
+prior counts best; see :func:`corpus_tools.propose.match.morae`). An item may appear twice
 when the speaker was asked to read it again (the second row right after the first); the
 proposer then cuts the last complete reading and flags the other. Rows of one take need
 not be contiguous in the file, but their order within the take is the reading order.
@@ -22,6 +24,7 @@ from corpus_tools.session.inventory import Item
 from corpus_tools.textio import read_tsv
 
 SCRIPT_COLUMNS = ("take", "item_id")
+OPTIONAL_COLUMNS = ("text",)
 
 _ITEM_ID = re.compile(r"^[a-z]+[0-9]+$")
 
@@ -40,6 +43,8 @@ class ScriptRow:
         0-based position in the take's reading order.
     line
         Line number in ``script.tsv`` (header = line 1).
+    text
+        The prompt text shown, or None (no ``text`` column, or an empty cell).
     """
 
     take: str
@@ -47,6 +52,7 @@ class ScriptRow:
     category: str
     index: int
     line: int
+    text: str | None = None
 
 
 def read_script(
@@ -72,7 +78,7 @@ def read_script(
         malformed or not in the inventory, no rows: one line naming file and line.
     """
     path = Path(path)
-    rows = read_tsv(path, SCRIPT_COLUMNS, exact="script")
+    rows = read_tsv(path, SCRIPT_COLUMNS, exact="script", optional=OPTIONAL_COLUMNS)
     script: dict[str, list[ScriptRow]] = {}
     for row in rows:
         line = int(row["_line"])
@@ -97,8 +103,9 @@ def read_script(
                 item=where,
             )
         entries = script.setdefault(take, [])
+        text = (row.get("text") or "").strip() or None
         entries.append(
-            ScriptRow(take, item_id, inventory[item_id].category, len(entries), line)
+            ScriptRow(take, item_id, inventory[item_id].category, len(entries), line, text)
         )
     if not script:
         raise CorpusError("the script lists no prompts", path=path)

@@ -31,7 +31,7 @@ from corpus_tools.sample.reading import (
     draw_entry,
     sample_entry,
 )
-from corpus_tools.sample.speech import synthesize_item
+from corpus_tools.sample.speech import item_text, synthesize_item
 from corpus_tools.session.inventory import Item
 from corpus_tools.timecode import FRAMES_PER_10_MINUTES
 
@@ -144,6 +144,11 @@ class TakePlan:
         The items cut from the take (one per valid reading), in order.
     script
         The take's script: item ids in teleprompter order (a repeated item twice).
+    script_texts
+        Per script row, the text the teleprompter showed: the kana of the reading the
+        row was read as (a false start's row: its full reading; a skipped row: what its
+        reading would have said; the generator synthesizes each reading afresh, so
+        the two rows of a repeat hold different texts).
     readings, noises
         Every reading (and skipped entry) in order, and every noise in order.
     """
@@ -157,6 +162,7 @@ class TakePlan:
     script: tuple[str, ...] = ()
     readings: tuple[ReadingPlan, ...] = ()
     noises: tuple[NoisePlan, ...] = ()
+    script_texts: tuple[str, ...] = ()
 
     @property
     def c3d_start_frame(self) -> int:
@@ -381,6 +387,7 @@ def plan_pattern(
             tuple(layout.script),
             tuple(layout.readings),
             tuple(layout.noises),
+            tuple(layout.texts),
         )
         takes.append(take)
         c3d_rel_frames = dv_start - pre - origin
@@ -402,6 +409,40 @@ def plan_pattern(
         drift_ppm=float(drift_ppm),
     )
     return PatternPlan(pattern, origin, tuple(takes), tape, n_source), drives
+
+
+def script_texts(
+    pattern: str, seed: int, inventory: dict[str, Item], items: str
+) -> list[tuple[str, str]]:
+    """The script rows' ``(item_id, text)`` in reading order, without generating audio.
+
+    The same texts :func:`plan_pattern` gives (``TakePlan.script_texts``): each entry's
+    action from its events stream, each row's text from the plan of the reading it was
+    read as (:func:`corpus_tools.sample.speech.item_text`), so writing the texts of an
+    already generated session takes seconds. Every entry has its own streams, so the
+    take split (which needs the audio lengths) does not change the rows.
+    """
+    scripted = _sample_scripts(pattern, items, inventory)
+    if scripted is not None:
+        entries = [(item_id, action) for take in scripted for item_id, action, _ in take]
+    else:
+        entries = [
+            (
+                it.item_id,
+                draw_entry(
+                    rng_for(seed, pattern, STREAM_EVENTS, n), it.item_id, it.category, True
+                ).action,
+            )
+            for n, it in enumerate(inventory.values())
+        ]
+    rows: list[tuple[str, str]] = []
+    for entry_no, (item_id, action) in enumerate(entries):
+        category = inventory[item_id].category
+        readings = {"repeat": (0, 1), "false_start": (1,)}.get(action, (0,))
+        for r in readings:
+            rng = rng_for(seed, pattern, STREAM_SPEECH, entry_no, r)
+            rows.append((item_id, item_text(category, rng)))
+    return rows
 
 
 def _drive_piece(
@@ -427,6 +468,7 @@ class _Block:
 
     sounds: list[tuple[int, Sound]]
     script: list[str]
+    texts: list[str]
     readings: list[ReadingPlan]
     noises: list[NoisePlan]
     items: list[ItemPlan]
@@ -442,6 +484,7 @@ class _TakeLayout:
         self.end = first_sample  # end of the last sound (the take's start at first)
         self.sounds: list[tuple[int, Sound]] = []
         self.script: list[str] = []
+        self.texts: list[str] = []
         self.readings: list[ReadingPlan] = []
         self.noises: list[NoisePlan] = []
         self.items: list[ItemPlan] = []
@@ -457,10 +500,13 @@ class _TakeLayout:
         sounds_rng = rng_for(seed, pattern, STREAM_SOUNDS, entry_no)
         cut_rng = rng_for(seed, pattern, STREAM_CUTS, entry_no)
         index = len(self.script)
-        block = _Block([], [entry.item_id], [], [], [], self.end)
+        block = _Block([], [entry.item_id], [], [], [], [], self.end)
         if entry.action == "repeat":
             block.script.append(entry.item_id)
         if entry.action == "skip":
+            block.texts.append(
+                item_text(item.category, rng_for(seed, pattern, STREAM_SPEECH, entry_no, 0))
+            )
             block.readings.append(
                 ReadingPlan(index, entry.item_id, "skipped", -1, 0, -1, -1, False)
             )
@@ -474,6 +520,8 @@ class _TakeLayout:
                 RATE_HZ,
             )
             last = r == len(entry.gaps) - 1
+            if entry.action == "repeat" or last:
+                block.texts.append(speech.text)
             if entry.action == "false_start" and r == 0:
                 sound = false_start(
                     speech, np.random.default_rng(entry.false_start_rng_seed)
@@ -550,6 +598,7 @@ class _TakeLayout:
         """Keep a laid-out entry."""
         self.sounds += sorted(block.sounds, key=lambda p: p[0])
         self.script += block.script
+        self.texts += block.texts
         self.readings += block.readings
         self.noises += sorted(block.noises, key=lambda n: n.onset_sample)
         self.items += block.items

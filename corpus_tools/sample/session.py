@@ -8,7 +8,8 @@ DESIGN.md plus ``truth/`` (see :mod:`corpus_tools.sample.truth`)::
     <out>/<pattern>/dat/<pattern>_tape1.wav   48 kHz 16-bit stereo, drifting clock
     <out>/<pattern>/takes.tsv             take, dv, c3d, dat (relative to the pattern dir)
     <out>/<pattern>/cuts.tsv              item_id, take, tc_in, tc_out (drop-frame)
-    <out>/<pattern>/script.tsv            take, item_id in reading order
+    <out>/<pattern>/script.tsv            take, item_id, text in reading order (text: kana,
+                                          corpus_tools.sample.text)
     <out>/truth/...
 
 Timing. Each pattern is one timecode timeline (frame ``n`` at ``n * 1001 / 30000`` s).
@@ -308,8 +309,12 @@ def _generate_pattern(
     )
     write_tsv(
         pdir / "script.tsv",
-        ("take", "item_id"),
-        [(t.name, item_id) for t in plan.takes for item_id in t.script],
+        ("take", "item_id", "text"),
+        [
+            (t.name, item_id, text)
+            for t in plan.takes
+            for item_id, text in zip(t.script, t.script_texts, strict=True)
+        ],
     )
     _write_reading_truth(root / "truth" / pattern, plan)
     return plan

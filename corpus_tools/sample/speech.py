@@ -20,6 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from corpus_tools.sample.text import Spoken, write_kana
+
 CATEGORIES = ("sentence", "word", "syllable", "digit_alpha")
 
 #: Vowel targets: F1, F2, F3 (Hz), jaw/mouth opening (0-1), lip rounding (-1 spread .. +1).
@@ -56,12 +58,15 @@ class SpeechItem:
         ``(n,)`` float32 in [-1, 1], lip rounding (+) or spreading (-); 0 at both ends.
     rate_hz
         Sample rate of all three arrays (Hz).
+    text
+        What was said, in kana (:func:`corpus_tools.sample.text.write_kana`).
     """
 
     signal: np.ndarray
     opening: np.ndarray
     rounding: np.ndarray
     rate_hz: int
+    text: str = ""
 
     @property
     def duration_s(self) -> float:
@@ -78,6 +83,7 @@ class _Syllable:
     vowel: str
     f0_scale: float
     f0_glide: float  # pitch at the syllable's end over its start
+    pause_before: bool = False
 
 
 def _plan(category: str, rng: np.random.Generator) -> tuple[float, list[_Syllable]]:
@@ -130,10 +136,29 @@ def _plan(category: str, rng: np.random.Generator) -> tuple[float, list[_Syllabl
                 vowel=vowel,
                 f0_scale=rng.uniform(0.92, 1.1),
                 f0_glide=rng.uniform(0.88, 1.12),
+                pause_before=bool(pauses[k] > 0.04),
             )
         )
         t += lengths[k]
     return total, syllables
+
+
+def _text(syllables: list[_Syllable]) -> str:
+    return write_kana(
+        [
+            Spoken(s.onset, s.vowel, s.onset_s + s.nucleus_s, s.pause_before)
+            for s in syllables
+        ]
+    )
+
+
+def item_text(category: str, rng: np.random.Generator) -> str:
+    """The text :func:`synthesize_item` would say with this generator state (kana).
+
+    Only the item's plan is drawn (no synthesis), so this is cheap: the text of a
+    skipped prompt, or the texts of an already generated session.
+    """
+    return _text(_plan(category, rng)[1])
 
 
 def _raised_cosine_envelope(n: int, attack: int, release: int) -> np.ndarray:
@@ -234,6 +259,7 @@ def synthesize_item(
         The source speech (peak 0.5) and its mouth opening and lip rounding drives, all
         ``(n,)`` float32. Opening and rounding are 0 at the first and last sample: the
         speaker closes the mouth before and after each item.
+        Its ``text`` is what it says, in kana (:func:`item_text`).
 
     Raises
     ------
@@ -345,4 +371,5 @@ def synthesize_item(
         opening=opening.astype(np.float32),
         rounding=rounding.astype(np.float32),
         rate_hz=rate_hz,
+        text=_text(syllables),
     )

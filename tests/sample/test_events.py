@@ -87,10 +87,11 @@ def test_script_validates_and_matches_the_committed_tables(sample_session):
     for pattern in PATTERNS:
         text = (sample_session / pattern / "script.tsv").read_text()
         lines = text.splitlines()
-        assert lines[0].split("\t") == ["take", "item_id"]
+        assert lines[0].split("\t") == ["take", "item_id", "text"]
         for line in lines[1:]:
-            row = dict(zip(["take", "item_id"], line.split("\t"), strict=True))
+            row = dict(zip(["take", "item_id", "text"], line.split("\t"), strict=True))
             jsonschema.validate(row, schema)
+            assert row["text"], f"{pattern}: a script row without its text: {line}"
         for table in ("takes.tsv", "cuts.tsv", "script.tsv"):
             committed = REPO / "config/sample/SAMPLE" / pattern / table
             assert (sample_session / pattern / table).read_bytes() == (

@@ -8,3 +8,5 @@ required: [take, item_id]
 properties:
   take: {type: string, pattern: "^[A-Za-z0-9][A-Za-z0-9_.-]*$"}
   item_id: {type: string, pattern: "^[a-z]+[0-9]+$"}
+  # optional: the prompt text the teleprompter showed (the proposer's duration prior)
+  text: {type: string}
