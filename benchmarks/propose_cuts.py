@@ -11,7 +11,10 @@ time per minute of take and peak RSS (``wait4``). Its table is scored against
   offset within 0.1 s of the truth); a skipped item when its row is flagged ``skipped``;
 * **skips / retakes flagged**: of the items the truth has skipped / read more than once;
 * **noise proposed**: cut rows whose speech overlaps no reading of the truth;
-* **boundary error**: ``|onset - truth|`` and ``|offset - truth|`` of matched rows (ms).
+* **boundary error**: ``|onset - truth|`` and ``|offset - truth|`` of matched rows (ms);
+* **missed, flagged**: of the items not matched, those whose row a reviewer is sent to
+  (flagged ``low_confidence`` or ``skipped``); **flagged rows**: all rows flagged
+  ``low_confidence`` (what review costs).
 
 Beside it, in the same run, the cut list a user would script by hand: an energy VAD
 (10 ms RMS of the DAT through the same sync, a threshold above the take's
@@ -100,6 +103,8 @@ def score(rows, readings, noises, errors, tally):
         tally["items"] += 1
         read = [r for r in rs if r["kind"] != "skipped"]
         on, off, flags = rows.get(item, (None, None, ()))
+        tally["flagged_rows"] += "low_confidence" in flags
+        review = "low_confidence" in flags or "skipped" in flags
         if len(read) > 1:
             tally["retakes"] += 1
             tally["retakes_flagged"] += "retake" in flags
@@ -107,12 +112,15 @@ def score(rows, readings, noises, errors, tally):
             tally["skips"] += 1
             tally["skips_flagged"] += "skipped" in flags
             tally["matched"] += "skipped" in flags
+            tally["missed_flagged"] += "skipped" not in flags and review
             continue
         v = next(r for r in rs if r["valid"] == "1")
         t_on, t_off = float(v["onset_s"]), float(v["offset_s"])
         if on is not None and abs(on - t_on) <= TOL_S and abs(off - t_off) <= TOL_S:
             tally["matched"] += 1
             errors += [abs(on - t_on) * 1e3, abs(off - t_off) * 1e3]
+        else:
+            tally["missed_flagged"] += review
     for on, off, _ in rows.values():
         if on is not None and not any(a < off and b > on for a, b in spans):
             tally["noise_proposed"] += 1
@@ -152,7 +160,7 @@ def main() -> int:
           f"{os.getloadavg()[2]:.1f} on {os.cpu_count()} CPUs")  # fmt: skip
     truth_sync = {r["take"]: r for r in _rows(args.raw / "truth" / "sync.tsv")}
     keys = ("items", "matched", "skips", "skips_flagged", "retakes", "retakes_flagged",
-            "noise_proposed")  # fmt: skip
+            "noise_proposed", "missed_flagged", "flagged_rows")  # fmt: skip
     tallies = {k: dict.fromkeys(keys, 0) for k in ("proposer", "vad")}
     errors: dict[str, list[float]] = {"proposer": [], "vad": []}
     vad = {db: dict.fromkeys(keys, 0) for db in VAD_DB}
@@ -251,6 +259,8 @@ def main() -> int:
             f"({100 * t['matched'] / max(t['items'], 1):.2f} %), skips flagged "
             f"{t['skips_flagged']}/{t['skips']}, retakes flagged "
             f"{t['retakes_flagged']}/{t['retakes']}, noise proposed {t['noise_proposed']}; "
+            f"missed, flagged {t['missed_flagged']}/{t['items'] - t['matched']}, flagged "
+            f"rows {t['flagged_rows']}; "
             + (
                 f"boundary |error| median {np.median(e):.1f} ms, p95 "
                 f"{np.percentile(e, 95):.1f} ms (n {e.size})"

@@ -22,8 +22,11 @@ row's assignment: the match confidence. A skip whose place the durations cannot 
 
 Expected durations of the speech span (onset to offset, s) are log-normal per category
 (:data:`EXPECTED_S`: median and log-standard deviation), after the ATR inventory
-(sentences 2-5 s, words ~0.5-1 s, syllables a few hundred ms); with a prompt text the
-median is :data:`S_PER_CHAR` per character.
+(sentences 2-5 s, words ~0.5-1 s, syllables a few hundred ms). With a prompt text the
+median is :data:`S_PER_CHAR` per mora (:func:`morae`): Japanese morae are roughly
+isochronous, so a text tells the length far better than its category does, and that
+is what places a skip in a run of same-category prompts. A speaker's pace is not
+:data:`S_PER_CHAR`: :func:`fit_pace` scales it to the take from a first alignment.
 """
 
 from __future__ import annotations
@@ -42,11 +45,23 @@ EXPECTED_S: dict[str, tuple[float, float]] = {
 }
 """Per category: median speech span (s) and log-standard deviation."""
 S_PER_CHAR = 0.13
-"""Median speech per character of a prompt text (s; Japanese kana or romaji morae)."""
+"""Median speech per mora of a prompt text (s), before :func:`fit_pace`."""
 TEXT_SIGMA = 0.3
+"""Log-standard deviation of a text's speech span around its pace (before the fit)."""
+PACE_SIGMA_MIN = 0.05
+"""The least log-spread :func:`fit_pace` gives (durations are measured to ~10 ms)."""
+PACE_MIN_ROWS = 8
+"""Confident text rows :func:`fit_pace` needs (fewer: the first guess is kept)."""
+FIRST_PACE_MIN_ROWS = 3
+"""Text rows :func:`first_pace` needs (fewer: :data:`S_PER_CHAR`)."""
+OUTLIER_P = 0.05
+"""Share of readings whose span a text's pace does not predict (:func:`duration_cost`)."""
+OUTLIER_SIGMA = 0.45
+"""Log-sigma of those readings' spans."""
+_SMALL_KANA = frozenset("ぁぃぅぇぉゃゅょゎァィゥェォャュョヮ")
 SKIP = 5.0
 EXTRA = 7.0
-RETAKE = 2.5
+RETAKE = 3.9
 SIMILARITY_BONUS = 3.0
 """Bonus (nats) for an attempt whose envelope matches the reading's start exactly."""
 
@@ -84,18 +99,121 @@ class Alignment:
 
 
 def duration_cost(duration_s: float, median_s: float, sigma: float) -> float:
-    """``0.5 * (ln(d / median) / sigma) ** 2``: log-normal negative log-likelihood."""
-    z = math.log(max(duration_s, 1e-3) / median_s) / sigma
-    return 0.5 * z * z
+    """Negative log-likelihood of a speech span (nats, 0 at the median).
+
+    Method: a log-normal of log-sigma ``sigma`` around ``median_s``, mixed with a wide
+    one (:data:`OUTLIER_SIGMA`, weight :data:`OUTLIER_P`) for the readings a text does
+    not predict (an unusually fast or slow reading): ``-ln((1 - p) exp(-z**2 / 2) +
+    p (sigma / sigma_w) exp(-z_w**2 / 2))`` with ``z = ln(d / median) / sigma``,
+    minus its value at the median. Without the wide part one such reading costs more
+    than skipping its row and calling its utterance extra, and the skip lands there.
+    """
+    x = math.log(max(duration_s, 1e-3) / median_s)
+    wide = max(OUTLIER_SIGMA, sigma)
+    z, z_w = x / sigma, x / wide
+    ratio = sigma / wide
+    like = (1 - OUTLIER_P) * math.exp(-0.5 * z * z) + OUTLIER_P * ratio * math.exp(
+        -0.5 * z_w * z_w
+    )
+    return -math.log(like) + math.log(1 - OUTLIER_P + OUTLIER_P * ratio)
 
 
-def expected(category: str, text: str | None = None) -> tuple[float, float]:
-    """Median (s) and log-sigma of a prompt's speech span."""
+def morae(text: str) -> int:
+    """Morae of a kana text: its characters but spaces and punctuation, small kana
+    (ゃ, ぁ, ...: one mora with the kana before) not counted; ``ー``, ``っ`` and ``ん``
+    count (each is a mora). Kanji count one each (a crude floor for mixed texts)."""
+    return sum(
+        1
+        for c in text
+        if not c.isspace() and c not in _SMALL_KANA and c not in "、。，．,.!?！？「」"
+    )
+
+
+@dataclass(frozen=True)
+class Pace:
+    """A speaker's pace on a take: seconds per mora and the log-spread of text rows'
+    spans around it, per category (the pooled figures where a category has too few)."""
+
+    s_per_mora: float
+    sigma: float
+    by_category: Mapping[str, tuple[float, float]]
+
+    def of(self, category: str) -> tuple[float, float]:
+        """``(s_per_mora, sigma)`` of a category."""
+        return self.by_category.get(category, (self.s_per_mora, self.sigma))
+
+
+def expected(
+    category: str, text: str | None = None, pace: Pace | None = None
+) -> tuple[float, float]:
+    """Median (s) and log-sigma of a prompt's speech span: from the text's
+    :func:`morae` at the take's ``pace`` (:data:`S_PER_CHAR` and :data:`TEXT_SIGMA`
+    before it is known) when there is a text, else the category's."""
     if text:
-        n = len("".join(text.split()))
+        n = morae(text)
         if n:
-            return max(0.15, S_PER_CHAR * n), TEXT_SIGMA
+            s_per_mora, sigma = pace.of(category) if pace else (S_PER_CHAR, TEXT_SIGMA)
+            return max(0.1, s_per_mora * n), sigma
     return EXPECTED_S[category]
+
+
+def _pace_of(logs: Sequence[float]) -> tuple[float, float]:
+    med = float(np.median(logs))
+    mad = float(np.median(np.abs(np.asarray(logs) - med)))
+    return math.exp(med), min(TEXT_SIGMA, max(PACE_SIGMA_MIN, 1.4826 * mad))
+
+
+def first_pace(durations: Sequence[float], texts: Sequence[str | None]) -> Pace | None:
+    """A first guess of the speaker's pace, before any alignment (or None).
+
+    Method: the take's utterances are mostly its rows, so the median log span of the
+    utterances less the median log :func:`morae` of the rows is the log pace (quantile
+    matching; robust to the few skips, attempts and extras). Only when at least
+    :data:`FIRST_PACE_MIN_ROWS` rows, and nine in ten of them, have a text; the spread is
+    :data:`TEXT_SIGMA` (not yet measured).
+    """
+    n = [morae(t) for t in texts if t]
+    n = [k for k in n if k]
+    if len(n) < FIRST_PACE_MIN_ROWS or len(n) < 0.9 * len(texts) or not durations:
+        return None
+    log_d = np.log(np.maximum(np.asarray(durations, float), 1e-3))
+    s = math.exp(float(np.median(log_d)) - float(np.median(np.log(n))))
+    return Pace(s, TEXT_SIGMA, {})
+
+
+def fit_pace(
+    alignment: Alignment,
+    durations: Sequence[float],
+    texts: Sequence[str | None],
+    categories: Sequence[str],
+    min_posterior: float = 0.9,
+) -> Pace | None:
+    """The speaker's pace on this take (:class:`Pace`), or None when too few rows tell.
+
+    Method: over the rows the alignment reads with a posterior of at least
+    ``min_posterior``, with a text and no earlier attempt (a re-read may be paced
+    differently), ``ln(duration / morae)``; the pace is ``exp`` of its median and the
+    spread ``1.4826 * MAD`` (a robust standard deviation, kept within
+    :data:`PACE_SIGMA_MIN`..:data:`TEXT_SIGMA`), pooled and per category with at least
+    :data:`PACE_MIN_ROWS` rows; None when the pool has fewer. Median and MAD ignore the
+    few rows a first alignment got wrong.
+    """
+    logs: dict[str, list[float]] = {}
+    for r in alignment.readings:
+        text = texts[r.row]
+        if r.utterance is None or r.attempts or not text or r.posterior < min_posterior:
+            continue
+        n = morae(text)
+        if n:
+            logs.setdefault(categories[r.row], []).append(
+                math.log(max(durations[r.utterance], 1e-3) / n)
+            )
+    pooled = [v for vs in logs.values() for v in vs]
+    if len(pooled) < PACE_MIN_ROWS:
+        return None
+    s_per_mora, sigma = _pace_of(pooled)
+    by_category = {c: _pace_of(vs) for c, vs in logs.items() if len(vs) >= PACE_MIN_ROWS}
+    return Pace(s_per_mora, sigma, by_category)
 
 
 def _logsumexp(values: list[float]) -> float:

@@ -31,7 +31,7 @@ from corpus_tools.propose.classify import classify_events
 from corpus_tools.propose.clock import TakeClock
 from corpus_tools.propose.detect import Event, find_events
 from corpus_tools.propose.lips import LipTrack, lip_pairs, read_lip_track
-from corpus_tools.propose.match import Alignment, align, expected
+from corpus_tools.propose.match import Alignment, align, expected, first_pace, fit_pace
 from corpus_tools.propose.script import ScriptRow
 from corpus_tools.propose.table import ProposedCut
 from corpus_tools.propose.utterances import Utterance, group_utterances
@@ -39,6 +39,9 @@ from corpus_tools.session.layout import Layout
 
 LOW_CONFIDENCE = 0.5
 """Rows below this confidence are flagged ``low_confidence``."""
+ALIGN_SURE = 0.9
+"""Rows whose alignment posterior is below this are flagged ``low_confidence`` too:
+another assignment is plausible (a skip between neighbours of equal length)."""
 CLEAR_DB = 30.0
 """A peak this far above the noise floor has boundaries as clear as they get."""
 _MAX_LAG = 20  # fine frames (ms) searched when comparing envelopes
@@ -125,7 +128,8 @@ def propose_take(
     pre_roll_s, post_roll_s
         Seconds before the speech onset and after its offset that a cut holds.
     texts
-        Optional prompt texts (item id -> text) for the expected durations.
+        Optional prompt texts (item id -> text) for the expected durations, for the
+        rows whose script row has no text of its own.
     """
     clock = TakeClock.from_probe(probe, probe_path)
     feat = dat_features(dat_path, sync, clock.duration_s)
@@ -134,8 +138,20 @@ def propose_take(
     classify_events(events, feat, lips)
     utts = group_utterances(events, feat, lips)
     sim = {i: envelope_similarity(feat, utts[i], utts[i + 1]) for i in range(len(utts) - 1)}
-    rows_model = [expected(r.category, (texts or {}).get(r.item_id)) for r in script]
-    alignment = align([u.duration_s for u in utts], rows_model, sim)
+    row_texts = [r.text or (texts or {}).get(r.item_id) for r in script]
+    durations = [u.duration_s for u in utts]
+    guess = first_pace(durations, row_texts)
+    rows_model = [
+        expected(r.category, t, guess) for r, t in zip(script, row_texts, strict=True)
+    ]
+    alignment = align(durations, rows_model, sim)
+    categories = [r.category for r in script]
+    pace = fit_pace(alignment, durations, row_texts, categories)
+    if pace is not None:  # again, at the speaker's pace on this take
+        rows_model = [
+            expected(r.category, t, pace) for r, t in zip(script, row_texts, strict=True)
+        ]
+        alignment = align(durations, rows_model, sim)
 
     # per item: readings in script order; the last one is the cut
     by_item: dict[str, list[tuple[int, float, tuple[int, ...]]]] = {}
@@ -179,7 +195,10 @@ def propose_take(
         found = by_item[item]
         if not found:
             conf = float(min(post[item]))
-            rows.append(ProposedCut(item, take, None, None, None, None, conf, ("skipped",)))
+            skip_flags = (
+                ("skipped", "low_confidence") if conf < ALIGN_SURE else ("skipped",)
+            )
+            rows.append(ProposedCut(item, take, None, None, None, None, conf, skip_flags))
             continue
         cut_u, p, _ = found[-1]
         utt = utts[cut_u]
@@ -187,7 +206,7 @@ def propose_take(
         conf = float(p * utt.score * _clarity(utt))
         flags = set(span.flags)
         tcs = timecodes(span, clock)
-        if conf < LOW_CONFIDENCE or tcs is None:
+        if conf < LOW_CONFIDENCE or p < ALIGN_SURE or tcs is None:
             flags.add("low_confidence")
         tc_in, tc_out = tcs if tcs is not None else (None, None)
         if tcs is None:

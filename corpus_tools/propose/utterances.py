@@ -3,7 +3,11 @@
 A sentence has pauses between its words (up to ~0.2 s) and silent stop closures; a
 speaker leaves more than half a second between readings (a false start and its re-read
 included). Speech candidates closer than :data:`MAX_PAUSE_S` are therefore one
-utterance; a group that fails :func:`corpus_tools.propose.classify.check_utterance` is a
+utterance. An unvoiced sound the classifier called a cough or a breath that touches a
+speech candidate (less than :data:`ATTACH_S` between them) is the reading's own
+consonant (a fricative or an aspirated onset, a devoiced final vowel), not a noise: a
+breath or a cough needs a moment before phonation starts or after it stops; it joins
+the utterance; a group that fails :func:`corpus_tools.propose.classify.check_utterance` is a
 creak, not speech. An utterance's onset and offset are the span of its whole envelope:
 the first and last 5 ms frame within 30 dB of its loudest
 (:func:`corpus_tools.propose.detect.span_of`), so a quiet first syllable counts, the
@@ -23,6 +27,8 @@ from corpus_tools.propose.lips import LipTrack
 
 MAX_PAUSE_S = 0.4
 """Speech events closer than this belong to one utterance (s)."""
+ATTACH_S = 0.1
+"""An unvoiced cough or breath event this close to speech is part of it (s)."""
 
 
 @dataclass(frozen=True)
@@ -56,7 +62,9 @@ def group_utterances(
     events: list[Event], feat: AudioFeatures, lips: LipTrack | None
 ) -> list[Utterance]:
     """Utterances of the speech candidates (in time order); failed groups become
-    ``creak`` events."""
+    ``creak`` events; coughs and breaths touching speech become speech (see the
+    module)."""
+    _attach_unvoiced(events)
     speech = [e for e in events if e.kind == "speech"]
     groups: list[list[Event]] = []
     for ev in speech:
@@ -88,3 +96,16 @@ def group_utterances(
             )
         )
     return out
+
+
+def _attach_unvoiced(events: list[Event]) -> None:
+    voiced = sorted((e for e in events if e.kind == "speech"), key=lambda e: e.onset_s)
+    ons = np.array([e.onset_s for e in voiced])
+    offs = np.array([e.offset_s for e in voiced])
+    for e in events:
+        if e.kind not in ("cough", "breath") or not voiced:
+            continue
+        after = ons[(ons >= e.offset_s) & (ons - e.offset_s < ATTACH_S)]
+        before = offs[(offs <= e.onset_s) & (e.onset_s - offs < ATTACH_S)]
+        if after.size or before.size:
+            e.kind = "speech"

@@ -3,16 +3,20 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from scipy import signal
 
+from corpus_tools.errors import CorpusError
 from corpus_tools.propose.audio import RATE_HZ, array_features
 from corpus_tools.propose.bounds import Span, place_cuts, timecodes
 from corpus_tools.propose.classify import classify_events
 from corpus_tools.propose.clock import FRAME_S, TakeClock
 from corpus_tools.propose.detect import find_events
-from corpus_tools.propose.match import align, expected
+from corpus_tools.propose.match import align, expected, first_pace, fit_pace, morae
+from corpus_tools.propose.script import read_script
 from corpus_tools.propose.table import ProposedCut, proposed_tsv, read_proposed
 from corpus_tools.propose.utterances import group_utterances
+from corpus_tools.session.inventory import Item
 
 
 def _vowel(rng, dur_s: float, f0: float, amp: float) -> np.ndarray:
@@ -175,3 +179,87 @@ def test_table_round_trip(tmp_path):
     assert [(r.item_id, r.tc_in, r.flags) for r in back] == [
         (r.item_id, r.tc_in, r.flags) for r in rows
     ]
+
+
+# ------------------------------------------------------------ prompt texts and pace
+
+
+def _word_run(pace_s=0.09, skip=6, seed=3):
+    """A run of 14 words of 3-9 morae (texts set here), read at ``pace_s`` per mora with
+    a 6 % spread, one skipped; returns texts, durations and the skipped row."""
+    rng = np.random.default_rng(seed)
+    morae = rng.integers(3, 10, 14)
+    texts = ["か" + "ー" * (int(n) - 1) for n in morae]
+    durations = [
+        float(pace_s * n * np.exp(rng.normal(0.0, 0.06)))
+        for j, n in enumerate(morae)
+        if j != skip
+    ]
+    return texts, durations, skip
+
+
+def test_text_durations_locate_a_skip_in_a_run_of_words():
+    """Category durations cannot tell where the word was skipped; the texts, at the
+    pace fitted on the take, do, with every row confident."""
+    texts, durations, skip = _word_run()
+    by_category = align(durations, [expected("word")] * len(texts))
+    assert min(r.posterior for r in by_category.readings) < 0.6
+    guess = first_pace(durations, texts)
+    assert guess is not None and abs(guess.s_per_mora / 0.09 - 1) < 0.15
+    first = align(durations, [expected("word", t, guess) for t in texts])
+    pace = fit_pace(first, durations, texts, ["word"] * len(texts))
+    assert pace is not None and abs(pace.s_per_mora / 0.09 - 1) < 0.05
+    assert 0.03 < pace.sigma < 0.12
+    a = align(durations, [expected("word", t, pace) for t in texts])
+    skipped = [r.row for r in a.readings if r.utterance is None]
+    assert skipped == [skip]
+    assert all(r.posterior > 0.9 for r in a.readings)
+
+
+def test_one_unusually_fast_reading_does_not_move_the_skip():
+    """A reading 30 % faster than its text says is still read, not skipped."""
+    texts, durations, skip = _word_run(skip=10)
+    durations[3] *= 0.7
+    guess = first_pace(durations, texts)
+    first = align(durations, [expected("word", t, guess) for t in texts])
+    pace = fit_pace(first, durations, texts, ["word"] * len(texts))
+    a = align(durations, [expected("word", t, pace) for t in texts])
+    assert [r.row for r in a.readings if r.utterance is None] == [skip]
+    assert a.readings[3].utterance == 3
+
+
+def test_morae_of_kana():
+    assert morae("きょう は ー") == 4  # きょ is one mora, the space none
+    assert morae("がっこう") == 4 and morae("さかな。") == 3
+
+
+def test_script_text_column(tmp_path):
+    inventory = {"w001": Item("w001", "word", "w"), "w002": Item("w002", "word", "w")}
+    path = tmp_path / "script.tsv"
+    path.write_text("take\titem_id\ttext\nt1\tw001\tさかな\nt1\tw002\t\n", encoding="utf-8")
+    rows = read_script(path, {"t1": None}, inventory)["t1"]
+    assert [(r.item_id, r.text) for r in rows] == [("w001", "さかな"), ("w002", None)]
+    path.write_text("take\titem_id\tnote\nt1\tw001\tx\n", encoding="utf-8")
+    with pytest.raises(CorpusError, match="unexpected column"):
+        read_script(path, {"t1": None}, inventory)
+
+
+def test_an_unvoiced_onset_touching_speech_is_part_of_the_utterance():
+    """A loud unvoiced burst 50 ms before a vowel (a fricative onset) joins it; the same
+    burst 0.5 s before the vowel stays a noise."""
+    rng = np.random.default_rng(5)
+    x = 10 ** (-60 / 20) * rng.standard_normal(round(6.0 * RATE_HZ))
+    burst = _noise(rng, 0.12, 0.4, (2500.0, 9000.0))
+    vowel = _vowel(rng, 0.4, 140.0, 0.45)
+    for t0, gap in ((1.0, 0.05), (3.5, 0.5)):
+        i = round(t0 * RATE_HZ)
+        x[i : i + burst.size] += burst
+        j = i + burst.size + round(gap * RATE_HZ)
+        x[j : j + vowel.size] += vowel
+    feat = array_features(x, x.size / RATE_HZ)
+    events, _ = find_events(feat)
+    classify_events(events, feat, None)
+    utts = group_utterances(events, feat, None)
+    assert len(utts) == 2
+    assert abs(utts[0].onset_s - 1.0) < 0.03  # the burst's onset
+    assert abs(utts[1].onset_s - (3.5 + 0.12 + 0.5)) < 0.03  # the vowel's
