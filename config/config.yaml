@@ -26,7 +26,10 @@ speakers:
   - SAMPLE
 
 inventory: config/inventory.tsv
-# optional prompt texts (item_id<TAB>text) from your own copy of the ATR prompts
+# optional prompt texts (item_id<TAB>text) from your own copy of the ATR prompts: the
+# index's text column, and the cut proposer's expected lengths for the rows of a
+# <raw>/<pattern>/script.tsv without a text of their own (the generated sample's
+# script.tsv carries its texts)
 texts: null
 
 sync:

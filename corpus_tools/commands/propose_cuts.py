@@ -46,7 +46,11 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
     p.add_argument("--layout", required=True, help="the marker layout table")
     p.add_argument("--probe", required=True, help="the take's probe JSON")
     p.add_argument("--sync", required=True, help="the take's sync JSON")
-    p.add_argument("--texts", help="prompt texts (item_id, text) for expected durations")
+    p.add_argument(
+        "--texts",
+        help="prompt texts (item_id, text): expected durations of the script rows "
+        "without a text column value",
+    )
     p.add_argument(
         "--pre-roll-s",
         type=float,
