@@ -3,11 +3,21 @@
 The sample session is generated once per test run (session scope) and shared by every
 test module that needs real raw files; generating it per module would multiply the
 suite's run time.
+
+Run in parallel with pytest-xdist (``pytest -n 2``) the suite still generates that
+session once: the workers share it through a file lock in the run's temporary root
+(:func:`shared_tmp`). Tests are handed to the workers a module at a time (a module's
+fixtures are built once); every test that reads the shared sample build goes to one
+worker with the others (it builds it once, and the tests that edit and restore its
+files never race the ones that read them); the modules that build a corpus go first
+(:func:`pytest_xdist_make_scheduler`).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -50,19 +60,117 @@ def shared_testdata() -> Path:
 
 SAMPLE_PATTERNS = ("full", "half", "forehead")
 
+SAMPLE_BUILD_MODULES = (
+    "tests/dataset/test_release_arrays.py",
+    "tests/face/test_sample_clips.py",
+    "tests/proxy/test_release_proxies.py",
+    "tests/viewer/test_viewer_page.py",
+    "tests/workflow/test_config_inputs.py",
+    "tests/workflow/test_end_to_end.py",
+    "tests/workflow/test_timecode_break_build.py",
+)
+"""The modules whose tests read the shared sample build (:func:`sample_build`): in a
+parallel run they go to one worker together (checked at collection)."""
+
+BUILDS_FIRST = (
+    "tests/workflow/test_propose_build.py",
+    "tests/workflow/test_kill.py",
+    "tests/workflow/test_slurm.py",
+)
+"""Modules that make whole builds of their own, longest first: a parallel run starts
+them (after the shared sample build's tests) before the short tests, so that no long
+build is left to run alone at the end."""
+
+
+def _module_of(nodeid: str) -> str:
+    return nodeid.split("::", 1)[0]
+
+
+def _work_unit(nodeid: str) -> str:
+    """What one xdist worker runs in one go: a module, or every sample-build module."""
+    module = _module_of(nodeid)
+    return "sample_build" if module in SAMPLE_BUILD_MODULES else module
+
+
+def _rank(nodeid: str) -> int:
+    module = _module_of(nodeid)
+    if module in SAMPLE_BUILD_MODULES:
+        return 0
+    return (
+        1 + BUILDS_FIRST.index(module) if module in BUILDS_FIRST else len(BUILDS_FIRST) + 1
+    )
+
+
+@pytest.hookimpl(optionalhook=True, tryfirst=True)  # before xdist's own
+def pytest_xdist_make_scheduler(config: pytest.Config, log):
+    """``pytest -n N``: hand the workers whole work units (:func:`_work_unit`), in
+    collection order (:func:`pytest_collection_modifyitems` puts the builds first).
+    Another ``--dist`` mode than the default ``load`` is left to xdist.
+
+    xdist's ``--dist loadgroup`` would group with ``xdist_group`` marks, but it renames
+    the items' node ids, which pytest 9 no longer lets it do: its groups are ignored.
+    """
+    if config.getvalue("dist") != "load":
+        return None
+    from xdist.scheduler import LoadScopeScheduling
+
+    class WorkUnits(LoadScopeScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            return _work_unit(nodeid)
+
+    config.option.loadscopereorder = False  # keep the order: longest builds first
+    return WorkUnits(config, log)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]):
+    """Every test of the shared sample build must be in a module listed in
+    :data:`SAMPLE_BUILD_MODULES`; in an xdist worker the builds go first (those
+    modules, then :data:`BUILDS_FIRST`). Without workers the order is as collected."""
+    for item in items:
+        uses_build = "sample_build" in getattr(item, "fixturenames", ())
+        if uses_build and _module_of(item.nodeid) not in SAMPLE_BUILD_MODULES:
+            raise pytest.UsageError(
+                f"{item.nodeid} reads the shared sample build: add its module to "
+                "SAMPLE_BUILD_MODULES in tests/conftest.py"
+            )
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        items.sort(key=lambda item: _rank(item.nodeid))  # stable within a rank
+
+
+def shared_tmp(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The run's temporary root: the basetemp, or under pytest-xdist the directory that
+    holds every worker's basetemp (made afresh for each run, like the basetemp)."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@contextlib.contextmanager
+def run_lock(path: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``path`` (``flock``): one xdist worker at a time."""
+    import fcntl
+
+    with path.open("a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
 
 @pytest.fixture(scope="session")
 def sample_session(tmp_path_factory) -> Path:
     """The default sample session (seed 2004, every pattern), generated once per run.
 
     The probe, plan and segment tests all read it; generating it per module would
-    multiply the suite's time by the number of modules.
+    multiply the suite's time by the number of modules. Parallel workers share one
+    (the first to need it generates it, under a lock).
     """
     from corpus_tools.sample.session import generate_session
 
-    root = tmp_path_factory.getbasetemp() / "sample-session-2004"
-    if not (root / "truth" / "session.json").is_file():  # generated atomically
-        generate_session(root, seed=2004, items="sample", patterns=SAMPLE_PATTERNS)
+    root = shared_tmp(tmp_path_factory) / "sample-session-2004"
+    with run_lock(root.parent / "sample-session-2004.lock"):
+        if not (root / "truth" / "session.json").is_file():  # generated atomically
+            generate_session(root, seed=2004, items="sample", patterns=SAMPLE_PATTERNS)
     return root
 
 
