@@ -108,8 +108,14 @@ def duration_cost(duration_s: float, median_s: float, sigma: float) -> float:
     minus its value at the median. Without the wide part one such reading costs more
     than skipping its row and calling its utterance extra, and the skip lands there.
     """
-    x = math.log(max(duration_s, 1e-3) / median_s)
-    wide = max(OUTLIER_SIGMA, sigma)
+    return robust_cost(math.log(max(duration_s, 1e-3) / median_s), sigma, OUTLIER_SIGMA)
+
+
+def robust_cost(x: float, sigma: float, wide_sigma: float | None = None) -> float:
+    """``-ln`` of a Gaussian of ``sigma`` mixed with a wide one (weight
+    :data:`OUTLIER_P`, ``wide_sigma``, default ``5 * sigma``) at residual ``x``, minus
+    its value at 0 (see :func:`duration_cost`)."""
+    wide = max(wide_sigma if wide_sigma is not None else 5.0 * sigma, sigma)
     z, z_w = x / sigma, x / wide
     ratio = sigma / wide
     like = (1 - OUTLIER_P) * math.exp(-0.5 * z * z) + OUTLIER_P * ratio * math.exp(
@@ -229,6 +235,7 @@ def align(
     durations: Sequence[float],
     rows: Sequence[tuple[float, float]],
     similarity: Mapping[int, float] | None = None,
+    extra_read: np.ndarray | None = None,
 ) -> Alignment:
     """Align utterances (their durations, s, in time order) to script rows.
 
@@ -241,6 +248,9 @@ def align(
     similarity
         ``i -> r``: how well utterance ``i`` matches the start of utterance ``i + 1``
         (0..1); missing pairs count 0.
+    extra_read
+        ``(utterances, rows)`` costs (nats) added to reading utterance ``i`` as row
+        ``j`` (e.g. :func:`corpus_tools.propose.colour.colour_costs`).
 
     Returns
     -------
@@ -250,6 +260,11 @@ def align(
     m, n = len(durations), len(rows)
     sim = similarity or {}
     read = [[duration_cost(d, *r) for r in rows] for d in durations]
+    if extra_read is not None:
+        read = [
+            [c + float(extra_read[i, j]) for j, c in enumerate(cs)]
+            for i, cs in enumerate(read)
+        ]
 
     def retake_cost(i: int, j: int) -> float:
         d0, d1 = durations[i], durations[i + 1]

@@ -29,6 +29,12 @@ from corpus_tools.propose.audio import AudioFeatures, dat_features
 from corpus_tools.propose.bounds import Span, place_cuts, timecodes
 from corpus_tools.propose.classify import classify_events
 from corpus_tools.propose.clock import TakeClock
+from corpus_tools.propose.colour import (
+    colour_costs,
+    fit_colour,
+    front_share,
+    utterance_colour,
+)
 from corpus_tools.propose.detect import Event, find_events
 from corpus_tools.propose.lips import LipTrack, lip_pairs, read_lip_track
 from corpus_tools.propose.match import Alignment, align, expected, first_pace, fit_pace
@@ -152,6 +158,12 @@ def propose_take(
             expected(r.category, t, pace) for r, t in zip(script, row_texts, strict=True)
         ]
         alignment = align(durations, rows_model, sim)
+    shares = [front_share(t) for t in row_texts]
+    colours = [utterance_colour(feat, u) for u in utts]
+    colour_fit = fit_colour(alignment, colours, shares)
+    if colour_fit is not None:  # and with what the readings' vowels say
+        costs = colour_costs(colours, shares, colour_fit)
+        alignment = align(durations, rows_model, sim, costs)
 
     # per item: readings in script order; the last one is the cut
     by_item: dict[str, list[tuple[int, float, tuple[int, ...]]]] = {}

@@ -11,6 +11,12 @@ from corpus_tools.propose.audio import RATE_HZ, array_features
 from corpus_tools.propose.bounds import Span, place_cuts, timecodes
 from corpus_tools.propose.classify import classify_events
 from corpus_tools.propose.clock import FRAME_S, TakeClock
+from corpus_tools.propose.colour import (
+    colour_costs,
+    fit_colour,
+    front_share,
+    utterance_colour,
+)
 from corpus_tools.propose.detect import find_events
 from corpus_tools.propose.match import align, expected, first_pace, fit_pace, morae
 from corpus_tools.propose.script import read_script
@@ -263,3 +269,60 @@ def test_an_unvoiced_onset_touching_speech_is_part_of_the_utterance():
     assert len(utts) == 2
     assert abs(utts[0].onset_s - 1.0) < 0.03  # the burst's onset
     assert abs(utts[1].onset_s - (3.5 + 0.12 + 0.5)) < 0.03  # the vowel's
+
+
+def test_front_share_of_kana():
+    assert front_share("きー") == 1.0 and front_share("かー") == 0.0
+    assert front_share("きょう") == 0.0  # きょ is /kjo/, う /u/
+    assert front_share("ケーキ") == 1.0  # katakana too
+    assert front_share("さかなを見る") is not None  # one kanji in six: still read
+    assert front_share("現実") is None and front_share("") is None
+
+
+def _vowel_pair(rng, f2: float, dur_s: float = 0.5) -> np.ndarray:
+    """A vowel with F1 500 Hz and the given F2 (front vowels: F2 above 1.5 kHz)."""
+    n = round(dur_s * RATE_HZ)
+    x = np.zeros(n)
+    x[:: round(RATE_HZ / 130.0)] = 1.0
+    for f, bw in ((500.0, 80.0), (f2, 120.0), (2600.0, 160.0)):
+        r = np.exp(-np.pi * bw / RATE_HZ)
+        x = signal.lfilter([1.0], [1.0, -2 * r * np.cos(2 * np.pi * f / RATE_HZ), r * r], x)
+    x = signal.lfilter([1.0, -0.97], [1.0], x) * np.hanning(n) ** 0.3
+    return 0.4 * x / np.max(np.abs(x))
+
+
+def test_vowel_colour_places_a_skip_between_equal_lengths():
+    """A run of rows of equal length, one skipped: the lengths leave its place open;
+    the front vowels heard (F2 2.3 kHz against 0.9 kHz, set here) against each row's
+    text place it, with the take's colour line fitted on the rows the lengths place."""
+    rng = np.random.default_rng(9)
+    n_rows, skip = 18, 9
+    morae = [int(m) for m in rng.integers(3, 10, n_rows)]
+    morae[7:12] = [5] * 5  # the run the skip is in
+    fronts = [bool(v) for v in rng.integers(0, 2, n_rows)]
+    fronts[7:12] = [False, True, False, True, False]  # row 9 skipped: back among fronts
+    texts = [
+        ("き" if f else "こ") + "ー" * (m - 1) for f, m in zip(fronts, morae, strict=True)
+    ]
+    said = [(f, m) for j, (f, m) in enumerate(zip(fronts, morae, strict=True)) if j != skip]
+    x = 10 ** (-60 / 20) * rng.standard_normal(round((1.5 * len(said) + 1) * RATE_HZ))
+    for k, (front, m) in enumerate(said):
+        i = round((0.5 + 1.5 * k) * RATE_HZ)
+        v = _vowel_pair(rng, 2300.0 if front else 900.0, 0.1 * m)
+        x[i : i + v.size] += v
+    feat = array_features(x, x.size / RATE_HZ)
+    events, _ = find_events(feat)
+    classify_events(events, feat, None)
+    utts = group_utterances(events, feat, None)
+    assert len(utts) == len(said)
+    durations = [u.duration_s for u in utts]
+    rows = [expected("word", t, first_pace(durations, texts)) for t in texts]
+    first = align(durations, rows)
+    assert min(r.posterior for r in first.readings) < 0.6  # lengths cannot tell
+    shares = [front_share(t) for t in texts]
+    colours = [utterance_colour(feat, u) for u in utts]
+    fit = fit_colour(first, colours, shares)
+    assert fit is not None and fit.slope > 5.0
+    a = align(durations, rows, None, colour_costs(colours, shares, fit))
+    assert [r.row for r in a.readings if r.utterance is None] == [skip]
+    assert all(r.posterior > 0.9 for r in a.readings)
