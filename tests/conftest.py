@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -248,6 +249,36 @@ def run_snakemake(workdir: Path, *args: str, timeout: float = 1200):
         text=True,
         timeout=timeout,
     )
+
+
+def planned_jobs(workdir: Path, *args: str) -> Counter:
+    """The jobs `snakemake -n` plans in ``workdir``, counted by label: the rule name,
+    and for a per-take job also ``<speaker>/<pattern>/<take>`` (``"segment
+    SAMPLE/full/full_t1"``), read from each job's ``wildcards:`` line."""
+    import re
+
+    result = run_snakemake(workdir, "-n", *args)
+    text = result.stdout + result.stderr
+    assert result.returncode == 0, text[-3000:]
+    jobs: Counter = Counter()
+    rule, wildcards = None, {}
+
+    def count() -> None:
+        if rule is None:
+            return
+        take = "/".join(wildcards.get(k, "") for k in ("speaker", "pattern", "take"))
+        jobs[f"{rule} {take}" if "take" in wildcards else rule] += 1
+
+    for line in text.splitlines():
+        start = re.match(r"(?:local)?rule (\w+):$", line)
+        if start:
+            count()
+            rule, wildcards = start.group(1), {}
+        elif rule is not None and line.strip().startswith("wildcards:"):
+            pairs = line.split(":", 1)[1].split(",")
+            wildcards = dict(p.strip().split("=", 1) for p in pairs if "=" in p)
+    count()
+    return jobs
 
 
 @pytest.fixture(scope="session")

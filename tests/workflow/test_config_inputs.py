@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import run_snakemake
+from conftest import planned_jobs, run_snakemake
 
 pytestmark = pytest.mark.slow
 
@@ -28,19 +28,19 @@ FACE_TAKES = [t for t in TAKES if not t.startswith("forehead")]
 
 
 def _per_take(rule: str, takes) -> Counter:
-    return Counter({f"{rule}_SAMPLE_{t.rsplit('_', 1)[0]}_{t}": 1 for t in takes})
+    """One job of ``rule`` per take (labels as conftest.planned_jobs writes them); the
+    forehead pattern's takes are normalized by normalize_head (no face markers)."""
+
+    def label(t: str) -> str:
+        name = "normalize_head" if rule == "normalize" and t not in FACE_TAKES else rule
+        return f"{name} SAMPLE/{t.rsplit('_', 1)[0]}/{t}"
+
+    return Counter({label(t): 1 for t in takes})
 
 
 def planned(work: Path) -> Counter:
-    """Jobs `snakemake -n` would run, per rule (one rule per take for take jobs)."""
-    result = run_snakemake(work, "-n", "--quiet", "rules")
-    assert result.returncode == 0, (result.stdout + result.stderr)[-3000:]
-    jobs = Counter()
-    for line in (result.stdout + result.stderr).splitlines():
-        parts = line.split()
-        if len(parts) == 2 and parts[1].isdigit() and parts[0] != "total":
-            jobs[parts[0]] = int(parts[1])
-    return jobs
+    """Jobs `snakemake -n` would run (conftest.planned_jobs: per take for take jobs)."""
+    return planned_jobs(work)
 
 
 @contextlib.contextmanager
@@ -96,10 +96,10 @@ def test_layout_edit_reruns_every_job_that_reads_it(work):
     move = lambda ln: ln.replace("\t15\t52\t41.9", "\t15.5\t52\t41.9")  # noqa: E731
     with edited(layout, lambda t: _replace_line(t, "forehead_l_1\t", move)):
         jobs = planned(work)
-    every = Counter({"probe": 6, "sync": 6, "plan": 3, "reference": 3, "qc": 3})
+    every = Counter({"plan": 3, "reference": 3, "qc": 3})
     every += Counter({"fit_tape_drift": 3})  # one DAT tape per pattern, after sync
     every += Counter({"facemap_figure": 2}) + RELEASE_JOBS
-    for rule in ("segment", "proxy", "normalize", "qc_take"):
+    for rule in ("probe", "sync", "segment", "proxy", "normalize", "qc_take"):
         every += _per_take(rule, TAKES)
     every += _per_take("facemap", FACE_TAKES)
     assert jobs == every

@@ -20,7 +20,7 @@ import pytest
 import yaml
 from scipy.spatial.transform import Rotation
 
-from conftest import REPO, run_snakemake
+from conftest import REPO, planned_jobs
 from corpus_tools.release.manifest import diff_manifests
 
 pytestmark = pytest.mark.slow
@@ -235,25 +235,19 @@ def test_one_changed_cut_reruns_only_its_take(build):
     lines[-1] = "\t".join((item, take, tc_in, tc_out))
     try:
         cuts.write_text("\n".join(lines) + "\n")
-        result = run_snakemake(build, "-n", "--quiet", "rules")
+        jobs = planned_jobs(build)
     finally:
         cuts.write_text(original)
-    assert result.returncode == 0, result.stderr
-    jobs = {
-        line.split()[0]
-        for line in (result.stdout + result.stderr).splitlines()
-        if line.strip() and line.split()[-1].isdigit() and len(line.split()) == 2
-    }
     per_take = {
-        j for j in jobs if j.startswith(("segment_", "normalize_", "facemap_", "qc_take_"))
+        j for j in jobs if j.startswith(("segment ", "normalize ", "facemap ", "qc_take "))
     }
     assert per_take == {
-        f"segment_SAMPLE_full_{take}",
-        f"normalize_SAMPLE_full_{take}",
-        f"facemap_SAMPLE_full_{take}",
-        f"qc_take_SAMPLE_full_{take}",
+        f"segment SAMPLE/full/{take}",
+        f"normalize SAMPLE/full/{take}",
+        f"facemap SAMPLE/full/{take}",
+        f"qc_take SAMPLE/full/{take}",
     }
-    assert {"plan", "qc", "release"} <= jobs
+    assert {"plan", "qc", "release"} <= set(jobs)
 
 
 def test_committed_sample_tables_match_the_generator(build):

@@ -23,7 +23,7 @@ import pyarrow.parquet as pq
 import pytest
 import yaml
 
-from conftest import SAMPLE_PATTERNS, copy_workflow, run_snakemake
+from conftest import SAMPLE_PATTERNS, copy_workflow, planned_jobs, run_snakemake
 from corpus_tools.timecode import format_timecode, parse_timecode
 
 pytestmark = pytest.mark.slow
@@ -148,8 +148,7 @@ def test_reviewed_list_replaces_the_proposals_and_an_edit_reruns_one_take(build)
     item, take, tc_in, tc_out = lines[i].split("\t")
     lines[i] = "\t".join((item, take, tc_in, format_timecode(parse_timecode(tc_out) + 1)))
     reviewed.write_text("\n".join(lines) + "\n")
-    dry = run_snakemake(work, "-n", "--quiet", "rules")
-    assert dry.returncode == 0, dry.stderr[-4000:]
-    text = dry.stdout + dry.stderr
-    assert "segment_P01_full_full_t2" in text, text
-    assert "segment_P01_full_full_t1" not in text and "propose_P01" not in text, text
+    jobs = planned_jobs(work)
+    assert jobs["segment P01/full/full_t2"] == 1, jobs
+    assert "segment P01/full/full_t1" not in jobs, jobs
+    assert not [j for j in jobs if j.startswith("propose ")], jobs

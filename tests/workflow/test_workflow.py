@@ -8,7 +8,7 @@ from pathlib import Path
 
 import yaml
 
-from conftest import copy_workflow, run_snakemake
+from conftest import copy_workflow, planned_jobs, run_snakemake
 
 
 def _set_config(workdir: Path, change) -> None:
@@ -20,9 +20,7 @@ def _set_config(workdir: Path, change) -> None:
 
 def test_dry_run_plans_jobs_per_take(tmp_path):
     work = copy_workflow(tmp_path / "wf")
-    result = run_snakemake(work, "-n", "--quiet", "rules")
-    assert result.returncode == 0, result.stderr
-    out = result.stdout + result.stderr
+    jobs = planned_jobs(work)
     # one segment/normalize job per take, never per utterance
     takes = {
         (p, line.split("\t")[0])
@@ -33,8 +31,10 @@ def test_dry_run_plans_jobs_per_take(tmp_path):
     }
     assert len(takes) >= 6
     for pattern, take in takes:
-        assert f"segment_SAMPLE_{pattern}_{take}" in out
-        assert f"normalize_SAMPLE_{pattern}_{take}" in out
+        assert jobs[f"segment SAMPLE/{pattern}/{take}"] == 1
+        normalize = "normalize" if pattern != "forehead" else "normalize_head"
+        assert jobs[f"{normalize} SAMPLE/{pattern}/{take}"] == 1
+    assert sum(n for job, n in jobs.items() if job.startswith("segment")) == len(takes)
 
 
 def test_config_typo_is_refused_with_the_key(tmp_path):
@@ -93,13 +93,11 @@ def test_second_speaker_takes_one_file_and_one_line(tmp_path):
         )
     )
     _set_config(work, lambda c: c["speakers"].append("F02"))
-    result = run_snakemake(work, "-n", "--quiet", "rules")
-    assert result.returncode == 0, result.stderr
-    out = result.stdout + result.stderr
+    jobs = planned_jobs(work)
     f02_takes = [
         line.split("\t")[0]
         for line in (raw / "forehead/takes.tsv").read_text().splitlines()[1:]
     ]
     assert f02_takes
     for take in f02_takes:
-        assert f"segment_F02_forehead_{take}" in out
+        assert jobs[f"segment F02/forehead/{take}"] == 1

@@ -333,6 +333,11 @@ def take_dir(speaker, pattern, take):
     return f"{TAKES_DIR}/{speaker}/{pattern}/{take}"
 
 
+def take_kind_path(kind):
+    """A kind directory of a take as a wildcard pattern (the take rules' outputs)."""
+    return f"{TAKES_DIR}/{{speaker}}/{{pattern}}/{{take}}/{kind}"
+
+
 def take_kind_dirs(speaker, pattern, take, stage):
     """The kind directories one stage writes for a take (the forehead pattern has no
     markers product: its four markers are the references)."""
@@ -389,6 +394,13 @@ def tape_syncs(speaker, pattern, tape):
 def has_face(pattern):
     """The forehead pattern measures head motion only: no face markers, no face mesh."""
     return pattern != "forehead"
+
+
+PATTERNS = ("full", "half", "forehead")
+"""The marker patterns (the speaker schema's patterns; the {pattern} constraint)."""
+FACE_PATTERNS = "|".join(p for p in PATTERNS if has_face(p))
+HEAD_PATTERNS = "|".join(p for p in PATTERNS if not has_face(p))
+"""{pattern} constraints of the take rules that differ with and without a face."""
 
 
 def record_files():

@@ -30,60 +30,63 @@ rule reference:
         " > {log:q} 2>&1"
 
 
-for _sid, _pat, _take in TAKES:
+# One job per take; the forehead pattern (no face markers) writes head poses only.
+rule normalize:
+    input:
+        reference="results/{speaker}/{pattern}/reference.json",
+        # the segment record lists the take's clips (in cut order) in its mocap dir
+        segment=take_record("{speaker}", "{pattern}", "{take}", "segment"),
+        clips=take_kind_path("mocap"),
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
+    output:
+        records=take_record("{speaker}", "{pattern}", "{take}", "normalize"),
+        markers=directory(take_kind_path("markers")),
+        headpose=directory(take_kind_path("headpose")),
+    log:
+        "logs/{speaker}/{pattern}/normalize/{take}.log",
+    benchmark:
+        "results/benchmarks/{speaker}/{pattern}/normalize/{take}.tsv"
+    wildcard_constraints:
+        pattern=FACE_PATTERNS,
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=60,
+    params:
+        # unchanged utterances are linked from here (a cache, not an output)
+        reuse=reuse_dir("{speaker}", "{pattern}", "{take}", "normalize"),
+        pattern="{pattern}",
+        speaker="{speaker}",
+        markers=lambda w: flag(
+            "--markers-dir",
+            take_kind_dirs(w.speaker, w.pattern, w.take, "normalize").get("markers"),
+        ),
+        method=config["normalize"]["method"],
+        max_gap=config["normalize"]["max_gap_s"],
+        min_singular=config["normalize"]["min_singular_mm"],
+        smooth=config["normalize"]["pose_smooth_s"],
+        limits=" ".join(
+            f
+            for f in (
+                flag("--min-refs", config["normalize"].get("min_refs")),
+                flag("--max-rms-mm", config["normalize"].get("max_rms_mm")),
+            )
+            if f
+        ),
+    shell:
+        "corpus-tools normalize --layout {input.layout:q} --pattern {params.pattern:q}"
+        " --speaker {params.speaker:q} --reference {input.reference:q}"
+        " {params.markers} --headpose-dir {output.headpose:q}"
+        " --method {params.method:q} --max-gap-s {params.max_gap}"
+        " --min-singular-mm {params.min_singular} --pose-smooth-s {params.smooth}"
+        " {params.limits} --summary {output.records:q}"
+        " --segment-records {input.segment:q} --clips-dir {input.clips:q}"
+        " --reuse-dir {params.reuse:q} > {log:q} 2>&1"
 
-    rule:
-        name:
-            f"normalize_{_sid}_{_pat}_{_take}"
-        input:
-            reference=f"results/{_sid}/{_pat}/reference.json",
-            # the segment record lists the take's clips (in cut order) in its mocap dir
-            segment=take_record(_sid, _pat, _take, "segment"),
-            clips=take_kind_dirs(_sid, _pat, _take, "segment")["mocap"],
-            layout=SPEAKERS[_sid]["layout"],
-        output:
-            **{
-                kind: directory(path)
-                for kind, path in take_kind_dirs(
-                    _sid, _pat, _take, "normalize"
-                ).items()
-            },
-            records=take_record(_sid, _pat, _take, "normalize"),
-        log:
-            f"logs/{_sid}/{_pat}/normalize/{_take}.log",
-        benchmark:
-            f"results/benchmarks/{_sid}/{_pat}/normalize/{_take}.tsv"
-        threads: 1
-        resources:
-            mem_mb=3000,
-            runtime=60,
-        params:
-            # unchanged utterances are linked from here (a cache, not an output)
-            reuse=reuse_dir(_sid, _pat, _take, "normalize"),
-            pattern=_pat,
-            speaker=_sid,
-            markers=flag(
-                "--markers-dir",
-                take_kind_dirs(_sid, _pat, _take, "normalize").get("markers"),
-            ),
-            method=config["normalize"]["method"],
-            max_gap=config["normalize"]["max_gap_s"],
-            min_singular=config["normalize"]["min_singular_mm"],
-            smooth=config["normalize"]["pose_smooth_s"],
-            limits=" ".join(
-                f
-                for f in (
-                    flag("--min-refs", config["normalize"].get("min_refs")),
-                    flag("--max-rms-mm", config["normalize"].get("max_rms_mm")),
-                )
-                if f
-            ),
-        shell:
-            "corpus-tools normalize --layout {input.layout:q} --pattern {params.pattern:q}"
-            " --speaker {params.speaker:q} --reference {input.reference:q}"
-            " {params.markers} --headpose-dir {output.headpose:q}"
-            " --method {params.method:q} --max-gap-s {params.max_gap}"
-            " --min-singular-mm {params.min_singular} --pose-smooth-s {params.smooth}"
-            " {params.limits} --summary {output.records:q}"
-            " --segment-records {input.segment:q} --clips-dir {input.clips:q}"
-            " --reuse-dir {params.reuse:q} > {log:q} 2>&1"
+
+use rule normalize as normalize_head with:
+    output:
+        records=take_record("{speaker}", "{pattern}", "{take}", "normalize"),
+        headpose=directory(take_kind_path("headpose")),
+    wildcard_constraints:
+        pattern=HEAD_PATTERNS,

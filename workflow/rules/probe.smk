@@ -3,7 +3,7 @@
 
 wildcard_constraints:
     speaker="[A-Za-z0-9]+",
-    pattern="full|half|forehead",
+    pattern="|".join(PATTERNS),
     take="[A-Za-z0-9][A-Za-z0-9_.-]*",
 
 

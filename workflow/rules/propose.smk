@@ -4,59 +4,53 @@
 # read) and, with proposals, the review table of the report.
 
 
-for _sid, _pat, _take in TAKES:
-    if cut_source(_sid, _pat, _take) != "proposed":
-        continue
-
-    rule:
-        name:
-            f"propose_{_sid}_{_pat}_{_take}"
-        input:
-            probe=f"results/{_sid}/{_pat}/probe/{_take}.json",
-            sync=f"results/{_sid}/{_pat}/sync/{_take}.json",
-            takes=f"{raw_dir(_sid, _pat)}/takes.tsv",
-            script=f"{raw_dir(_sid, _pat)}/script.tsv",
-            inventory=config["inventory"],
-            layout=SPEAKERS[_sid]["layout"],
-            dat=raw_file(_sid, _pat, _take, "dat"),
-            c3d=raw_file(_sid, _pat, _take, "c3d"),
-            texts=[config["texts"]] if config.get("texts") else [],
-        output:
-            # the plain cut table first: what the segment job asks for
-            cuts=f"{proposed_dir(_sid, _pat)}/{_take}.cuts.tsv",
-            proposed=f"{proposed_dir(_sid, _pat)}/{_take}.cuts.proposed.tsv",
-            record=take_record(_sid, _pat, _take, "cuts"),
-            figure=report(
-                f"{proposed_dir(_sid, _pat)}/{_take}.png",
-                caption="../report/propose.rst",
-                category="Cut proposals",
-                subcategory=f"{_sid} {_pat}",
-                labels={"take": _take, "view": "review figure"},
-            ),
-        log:
-            f"logs/{_sid}/{_pat}/propose/{_take}.log",
-        benchmark:
-            f"results/benchmarks/{_sid}/{_pat}/propose/{_take}.tsv"
-        threads: 1
-        resources:
-            mem_mb=800,
-            runtime=30,
-        params:
-            take=_take,
-            speaker=_sid,
-            pattern=_pat,
-            raw=raw_dir(_sid, _pat),
-            pre=propose_settings(_sid)["pre_roll_s"],
-            post=propose_settings(_sid)["post_roll_s"],
-            texts=lambda w, input: flag("--texts", input.texts),
-        shell:
-            "corpus-tools propose-cuts --take {params.take:q} --pattern {params.pattern:q}"
-            " --speaker {params.speaker:q} --raw-dir {params.raw:q}"
-            " --script {input.script:q} --inventory {input.inventory:q}"
-            " --layout {input.layout:q} --probe {input.probe:q} --sync {input.sync:q}"
-            " --pre-roll-s {params.pre} --post-roll-s {params.post} {params.texts}"
-            " --out {output.proposed:q} --cuts-out {output.cuts:q}"
-            " --record {output.record:q} --figure {output.figure:q} > {log:q} 2>&1"
+rule propose:
+    input:
+        probe="results/{speaker}/{pattern}/probe/{take}.json",
+        sync="results/{speaker}/{pattern}/sync/{take}.json",
+        takes=lambda w: f"{raw_dir(w.speaker, w.pattern)}/takes.tsv",
+        script=lambda w: f"{raw_dir(w.speaker, w.pattern)}/script.tsv",
+        inventory=config["inventory"],
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
+        dat=lambda w: raw_file(w.speaker, w.pattern, w.take, "dat"),
+        c3d=lambda w: raw_file(w.speaker, w.pattern, w.take, "c3d"),
+        texts=[config["texts"]] if config.get("texts") else [],
+    output:
+        # the plain cut table first: what the segment job asks for
+        cuts="results/{speaker}/{pattern}/proposed/{take}.cuts.tsv",
+        proposed="results/{speaker}/{pattern}/proposed/{take}.cuts.proposed.tsv",
+        record=take_record("{speaker}", "{pattern}", "{take}", "cuts"),
+        figure=report(
+            "results/{speaker}/{pattern}/proposed/{take}.png",
+            caption="../report/propose.rst",
+            category="Cut proposals",
+            subcategory="{speaker} {pattern}",
+            labels={"take": "{take}", "view": "review figure"},
+        ),
+    log:
+        "logs/{speaker}/{pattern}/propose/{take}.log",
+    benchmark:
+        "results/benchmarks/{speaker}/{pattern}/propose/{take}.tsv"
+    threads: 1
+    resources:
+        mem_mb=800,
+        runtime=30,
+    params:
+        take="{take}",
+        speaker="{speaker}",
+        pattern="{pattern}",
+        raw=lambda w: raw_dir(w.speaker, w.pattern),
+        pre=lambda w: propose_settings(w.speaker)["pre_roll_s"],
+        post=lambda w: propose_settings(w.speaker)["post_roll_s"],
+        texts=lambda w, input: flag("--texts", input.texts),
+    shell:
+        "corpus-tools propose-cuts --take {params.take:q} --pattern {params.pattern:q}"
+        " --speaker {params.speaker:q} --raw-dir {params.raw:q}"
+        " --script {input.script:q} --inventory {input.inventory:q}"
+        " --layout {input.layout:q} --probe {input.probe:q} --sync {input.sync:q}"
+        " --pre-roll-s {params.pre} --post-roll-s {params.post} {params.texts}"
+        " --out {output.proposed:q} --cuts-out {output.cuts:q}"
+        " --record {output.record:q} --figure {output.figure:q} > {log:q} 2>&1"
 
 
 rule cut_list:

@@ -4,36 +4,32 @@
 # PNG figures (reading the products of the one utterance its figures show).
 
 
-for _sid, _pat, _take in TAKES:
-
-    rule:
-        name:
-            f"qc_take_{_sid}_{_pat}_{_take}"
-        input:
-            # the records list the take's utterances; their clips, head poses and
-            # markers are in the take's directories
-            records=qc_take_record_files(_sid, _pat, _take),
-            dirs=qc_take_dirs(_sid, _pat, _take),
-            layout=SPEAKERS[_sid]["layout"],
-        output:
-            f"results/{_sid}/{_pat}/qc/takes/{_take}.json",
-        log:
-            f"logs/{_sid}/{_pat}/qc_take/{_take}.log",
-        benchmark:
-            f"results/benchmarks/{_sid}/{_pat}/qc_take/{_take}.tsv"
-        threads: 1
-        resources:
-            mem_mb=1000,
-            runtime=30,
-        params:
-            speaker=_sid,
-            pattern=_pat,
-            take=_take,
-            data=lambda w, input: Path(input.dirs[0]).parent,
-        shell:
-            "corpus-tools qc-take --speaker {params.speaker:q} --pattern {params.pattern:q}"
-            " --take {params.take:q} --layout {input.layout:q} --records {input.records:q}"
-            " --data-dir {params.data:q} --out {output:q} > {log:q} 2>&1"
+rule qc_take:
+    input:
+        # the records list the take's utterances; their clips, head poses and
+        # markers are in the take's directories
+        records=lambda w: qc_take_record_files(w.speaker, w.pattern, w.take),
+        dirs=lambda w: qc_take_dirs(w.speaker, w.pattern, w.take),
+        layout=lambda w: SPEAKERS[w.speaker]["layout"],
+    output:
+        "results/{speaker}/{pattern}/qc/takes/{take}.json",
+    log:
+        "logs/{speaker}/{pattern}/qc_take/{take}.log",
+    benchmark:
+        "results/benchmarks/{speaker}/{pattern}/qc_take/{take}.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=30,
+    params:
+        speaker="{speaker}",
+        pattern="{pattern}",
+        take="{take}",
+        data=lambda w, input: Path(input.dirs[0]).parent,
+    shell:
+        "corpus-tools qc-take --speaker {params.speaker:q} --pattern {params.pattern:q}"
+        " --take {params.take:q} --layout {input.layout:q} --records {input.records:q}"
+        " --data-dir {params.data:q} --out {output:q} > {log:q} 2>&1"
 
 
 rule qc:
