@@ -25,37 +25,52 @@ def _refuse(message):
     raise SystemExit(1)
 
 
-def _validator(schema):
-    """One compiled JSON-schema validator per table schema.
+_SCHEMA_CHECKS = {}
 
-    snakemake.utils.validate re-reads the schema on every call (about 3 ms a row,
-    seconds for an 875-item cut list at every parse).
+
+def _schema_checks(schema):
+    """Two validators per table schema, made once: fastjsonschema's (the schema compiled
+    to Python code, the cheap check of every row at every parse) and jsonschema's (for
+    a row the first refuses: the best-matching error and its column).
+
+    snakemake.utils.validate would re-read the schema for every row.
     """
-    import jsonschema
+    if schema not in _SCHEMA_CHECKS:
+        import fastjsonschema
+        import jsonschema
 
-    with open(
-        workflow.current_basedir.join(schema).get_path_or_uri(secret_free=True)
-    ) as f:
-        return jsonschema.Draft202012Validator(yaml.safe_load(f))
+        path = workflow.current_basedir.join(schema).get_path_or_uri(secret_free=True)
+        with open(path) as f:
+            document = yaml.safe_load(f)
+        _SCHEMA_CHECKS[schema] = (
+            fastjsonschema.compile(document, use_default=False),
+            jsonschema.Draft202012Validator(document),
+        )
+    return _SCHEMA_CHECKS[schema]
 
 
 def _read_rows(path, schema, required=()):
     """Rows of a TSV (corpus_tools.textio: BOM, CRLF and spaces in cells accepted),
     each validated against a JSON schema of one row; an error names file, line, column.
     """
+    import fastjsonschema
     import jsonschema
 
-    validator = _validator(schema)
+    fast, full = _schema_checks(schema)
     rows = read_tsv(path, required)
     for row in rows:
         fields = {k: v for k, v in row.items() if k != "_line"}
-        error = jsonschema.exceptions.best_match(validator.iter_errors(fields))
-        if error is not None:
+        try:
+            fast(fields)
+        except fastjsonschema.JsonSchemaException as refused:
+            error = jsonschema.exceptions.best_match(full.iter_errors(fields))
             where = f"line {row['_line']}"
+            if error is None:  # the two disagree: refuse with the fast one's words
+                raise CorpusError(refused.message, path=path, item=where) from None
             if error.path and error.path[0] in fields:
                 name = error.path[0]
                 where += f", column {column_of(row, name)} ({name})"
-            raise CorpusError(error.message, path=path, item=where)
+            raise CorpusError(error.message, path=path, item=where) from None
     return rows
 
 
