@@ -7,7 +7,8 @@ after ``snakemake -c2``) it times instead, in DIR, ``snakemake -n`` and the no-o
 rebuild ``snakemake -c1`` with each checkout's Snakefile (``-s CHECKOUT/Snakefile``:
 the workflow code is what differs; Snakemake and ``corpus_tools`` are this
 interpreter's), beside Snakemake's own floor in the same run: ``snakemake -n`` on an
-empty Snakefile in the same directory. Each run must find nothing to do (checked).
+empty Snakefile in the same directory. Each run must find nothing to do (checked);
+``--target FILE`` (repeated) asks for those files instead of the default target.
 The runs alternate (A B, B A, ...) so that the load of a shared machine falls on both
 alike; printed are medians of the wall time and of the process's CPU time (user +
 system, less sensitive to the load) and their ratios, and the load average.
@@ -73,14 +74,16 @@ def run_snakemake(built: Path, snakefile: Path, *args: str) -> tuple[float, floa
     return wall, cpu
 
 
-def main_built(roots: dict[str, Path], built: Path, rounds: int) -> None:
+def main_built(
+    roots: dict[str, Path], built: Path, rounds: int, targets: list[str]
+) -> None:
     """``snakemake -n`` and the no-op in ``built`` per checkout, and the floor."""
     floor = Path(tempfile.mkdtemp(prefix="startup-floor.")) / "Snakefile"
     floor.write_text("rule all:\n    input: []\n")
     cases = {"floor -n": (floor, ("-n",))}
     for key, root in roots.items():
-        cases[f"{key} -n"] = (root / "Snakefile", ("-n",))
-        cases[f"{key} no-op"] = (root / "Snakefile", ("-c1",))
+        cases[f"{key} -n"] = (root / "Snakefile", ("-n", *targets))
+        cases[f"{key} no-op"] = (root / "Snakefile", ("-c1", *targets))
     wall: dict[str, list[float]] = {k: [] for k in cases}
     cpu: dict[str, list[float]] = {k: [] for k in cases}
     load = [os.getloadavg()[0]]
@@ -111,10 +114,13 @@ def main() -> None:
     parser.add_argument("this", type=Path, nargs="?", default=Path(__file__).parents[1])
     parser.add_argument("--rounds", type=int, default=9)
     parser.add_argument("--built", type=Path, help="time -n and the no-op in this build")
+    parser.add_argument(
+        "--target", action="append", default=[], help="with --built: a target (repeat)"
+    )
     args = parser.parse_args()
     roots = {"baseline": args.baseline.resolve(), "this": args.this.resolve()}
     if args.built:
-        main_built(roots, args.built.resolve(), args.rounds)
+        main_built(roots, args.built.resolve(), args.rounds, args.target)
         return
     wall = {(k, c): [] for k in roots for c in COMMANDS}
     cpu = {(k, c): [] for k in roots for c in COMMANDS}
