@@ -6,7 +6,15 @@ Two passes over the same utterances:
    its own (reading the markers, mapping the motion, the tidy table, the Parquet write,
    the gap fill, the PCA, the ``.glb``), median and total CPU ms per utterance;
 2. the whole job as ``corpus-tools facemap`` in a child process (one BLAS thread, as
-   Snakemake runs a ``threads: 1`` rule), with its wall time, CPU time and peak RSS.
+   Snakemake runs a ``threads: 1`` rule), with its wall time, CPU time and peak RSS;
+   with ``--baseline-src DIR`` (a checkout of another commit, e.g. ``git archive``
+   unpacked) the same job is run a second time on that tree's code, and the ratio
+   printed.
+
+The PCA step uses the stage's defaults (0.1 mm, up to 512 components), and beside it
+the baseline of the same run: a K-by-K search of the rank (every K from the RMS bound
+on, its residual formed by rank-1 updates and its maximum checked), which must choose
+the same K (the count of agreeing utterances is printed).
 
 The utterances are either markers Parquet files given on the command line (e.g. one take
 of a built full-size session: ``results/takes/<speaker>/<pattern>/<take>/markers/*.parquet``
@@ -19,6 +27,7 @@ Usage::
     python benchmarks/facemap_speed.py --reference WF/results/FULL/full/reference.json \\
         WF/results/takes/FULL/full/full_t1/markers/c{09..50}.parquet ...
     python benchmarks/facemap_speed.py --jobs 2 ...   # the child also with --jobs 2
+    python benchmarks/facemap_speed.py --baseline-src /tmp/main-src ...
 
 Nothing is asserted: the figures are printed for a person to judge.
 """
@@ -52,6 +61,7 @@ MESH = REPO / "config" / "face" / "template.obj"
 PLACEMENT = REPO / "config" / "face" / "template_placement.tsv"
 LAYOUT = REPO / "config" / "layouts" / "atr137.tsv"
 PERIOD_S = 1001 / 120000
+MAX_ERROR_MM = 0.1  # config facemap.max_error_mm
 
 _CHILD = (
     "import sys\n"
@@ -133,6 +143,7 @@ def time_steps(paths: list[Path], reference: Path | None, out_dir: Path) -> None
         return t1
 
     n_frames = []
+    same_k = 0
     for path in paths:
         t = time.process_time()
         frames = read_markers(path)
@@ -150,8 +161,10 @@ def time_steps(paths: list[Path], reference: Path | None, out_dir: Path) -> None
         t = clock("write parquet", t)
         filled = facemap.fill_for_playback(motion, frames.time_s)
         t = clock("fill gaps", t)
-        clip = gltf.pca_morph_clip(filled, max_error_mm=0.1, max_components=16)
+        clip = gltf.pca_morph_clip(filled, max_error_mm=MAX_ERROR_MM)
         t = clock("pca", t)
+        same_k += k_by_k_rank(filled, MAX_ERROR_MM) == clip.n_components
+        t = clock("pca K-by-K", t)
         data = gltf.glb_bytes(
             mesh.vertices_mm / gltf.MM_PER_M,
             mesh.triangles,
@@ -171,12 +184,45 @@ def time_steps(paths: list[Path], reference: Path | None, out_dir: Path) -> None
     print(f"{'step':16s} {'median CPU ms':>14s} {'total CPU s':>12s}")
     for name, ms in steps.items():
         print(f"{name:16s} {statistics.median(ms):14.2f} {sum(ms) / 1e3:12.2f}")
-    total = [sum(v) for v in zip(*steps.values(), strict=True)]
+    stage = [v for k, v in steps.items() if k != "pca K-by-K"]
+    total = [sum(v) for v in zip(*stage, strict=True)]
     print(f"{'all steps':16s} {statistics.median(total):14.2f} {sum(total) / 1e3:12.2f}")
+    ratio = statistics.median(steps["pca K-by-K"]) / statistics.median(steps["pca"])
+    print(
+        f"pca vs K-by-K baseline: {ratio:.2f}x faster (medians), "
+        f"same K {same_k}/{len(paths)}"
+    )
 
 
-def time_job(paths: list[Path], reference: Path | None, out_dir: Path, jobs: int) -> None:
-    """Pass 2: the take job as a child process: wall, CPU, peak RSS."""
+def k_by_k_rank(displacements_mm: np.ndarray, max_error_mm: float) -> int:
+    """The baseline: the rank a K-by-K search chooses (SVD and RMS bound as the module).
+
+    From the first K the RMS bound lets through, the residual is updated by one rank-1
+    product per K and its maximum Euclidean error compared with the bound.
+    """
+    f, v, _ = displacements_mm.shape
+    x = displacements_mm.reshape(f, -1)
+    xc = x - x.mean(axis=0)
+    u, s, vt = gltf._leading_svd(xc, 512)
+    first = gltf._rms_first(xc, u, s, vt, max_error_mm)
+    residual = xc.copy()
+    for i in range(s.size):
+        residual -= np.outer(u[:, i] * s[i], vt[i])
+        if (
+            i >= first
+            and gltf._euclidean_mm(residual.reshape(f, v, 3)).max() <= max_error_mm
+        ):
+            return i + 1
+    return s.size
+
+
+def time_job(
+    paths: list[Path], reference: Path | None, out_dir: Path, jobs: int, src: Path = REPO
+) -> float:
+    """Pass 2: the take job as a child process on ``src``'s code: wall, CPU, peak RSS.
+
+    Returns the job's CPU seconds.
+    """
     cmd = [sys.executable, "-c", _CHILD, "facemap", "--mesh", str(MESH)]
     cmd += ["--placement", str(PLACEMENT), "--layout", str(LAYOUT), "--pattern", "full"]
     if reference is not None:
@@ -185,7 +231,7 @@ def time_job(paths: list[Path], reference: Path | None, out_dir: Path, jobs: int
     if jobs != 1:
         cmd += ["--jobs", str(jobs)]
     cmd += [str(p) for p in paths]
-    env = dict(os.environ, PYTHONPATH=str(REPO))
+    env = dict(os.environ, PYTHONPATH=str(src), PYTHONDONTWRITEBYTECODE="1")
     before = os.times()
     t0 = time.perf_counter()
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
@@ -199,10 +245,12 @@ def time_job(paths: list[Path], reference: Path | None, out_dir: Path, jobs: int
     rss = [ln for ln in done.stderr.splitlines() if ln.startswith("child peak RSS")]
     if rss and jobs > 1:
         rss[-1] += " (the main process; each worker holds about one utterance more)"
+    label = "" if src == REPO else f", code of {src}"
     print(
-        f"job (--jobs {jobs}): wall {wall:.2f} s, CPU {cpu:.2f} s, "
+        f"job (--jobs {jobs}{label}): wall {wall:.2f} s, CPU {cpu:.2f} s, "
         f"{wall / len(paths) * 1e3:.1f} ms per utterance, {rss[-1] if rss else ''}"
     )
+    return cpu
 
 
 def main() -> None:
@@ -211,6 +259,9 @@ def main() -> None:
     parser.add_argument("--reference", type=Path, help="rest positions (reference JSON)")
     parser.add_argument("--synthetic", type=int, default=0, help="generate N utterances")
     parser.add_argument("--jobs", type=int, default=1, help="--jobs of the child job")
+    parser.add_argument(
+        "--baseline-src", type=Path, help="also run the job on this source tree's code"
+    )
     args = parser.parse_args()
     print(f"load average {os.getloadavg()[0]:.2f}, BLAS threads 1")
     with tempfile.TemporaryDirectory(prefix="facemap-bench-") as tmp:
@@ -221,10 +272,14 @@ def main() -> None:
             paths += synthetic_markers(tmp_dir / "markers", args.synthetic)
         if not paths:
             sys.exit("give markers files or --synthetic N")
-        for sub in ("steps", "job"):
+        for sub in ("steps", "job", "baseline"):
             (tmp_dir / sub).mkdir()
         time_steps(paths, args.reference, tmp_dir / "steps")
-        time_job(paths, args.reference, tmp_dir / "job", args.jobs)
+        cpu = time_job(paths, args.reference, tmp_dir / "job", args.jobs)
+        if args.baseline_src is not None:
+            src = args.baseline_src.resolve()
+            base = time_job(paths, args.reference, tmp_dir / "baseline", args.jobs, src)
+            print(f"job CPU vs {src}: {base / cpu:.2f}x less")
 
 
 if __name__ == "__main__":

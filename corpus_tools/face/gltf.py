@@ -158,17 +158,10 @@ def _choose_rank(
 ) -> int:
     """The smallest K whose rank-K residual has a maximum error <= ``max_error_mm``.
 
-    Returns ``s.size`` (the cap) when no K meets the bound. Checking every K by forming
-    its residual costs 16 passes over the (F, 3V) data, and on real markers every K
-    fails (their noise, ~0.2 mm, is above the usual 0.1 mm bound). So a K is first
-    tested against a lower bound that costs (K × K) work: the maximum over (frame,
-    vertex) of the Euclidean error is at least its RMS, and the residual's energy
-    ``‖xc - A_K V_K‖²`` follows from ``‖xc‖²``, ``diag(Aᵀ xc Vᵀ)`` and the Gram
-    matrices of A = U·S and V, all computed once. A K is refused without looking at
-    the data only if that RMS, less a worst-case bound on the rounding of the sum,
-    still exceeds the bound by a relative 1e-6; from the first K the bound cannot
-    refuse, the residual is formed and its maximum checked exactly as before, so the
-    K chosen is the same as a K-by-K search.
+    Returns ``s.size`` (the cap) when no K meets the bound. The K is that of a K-by-K
+    search (form every residual, check its maximum) in two cheaper steps: the K that
+    an RMS lower bound refuses are skipped (:func:`_rms_first`), and from there the
+    maximum is tested exactly (:func:`_first_within`).
 
     Parameters
     ----------
@@ -177,6 +170,24 @@ def _choose_rank(
     u, s, vt
         The leading singular triplets of ``xc`` (:func:`_leading_svd`): (F, C), (C,),
         (C, 3V).
+    """
+    first = _rms_first(xc, u, s, vt, max_error_mm)
+    if first == s.size:
+        return first
+    return _first_within(xc, u, s, vt, max_error_mm, first)
+
+
+def _rms_first(
+    xc: np.ndarray, u: np.ndarray, s: np.ndarray, vt: np.ndarray, max_error_mm: float
+) -> int:
+    """How many K (from K = 1) an RMS lower bound refuses, the cap if all.
+
+    The maximum over (frame, vertex) of the Euclidean error is at least its RMS, and
+    the residual's energy ``‖xc - A_K V_K‖²`` follows from ``‖xc‖²``,
+    ``diag(Aᵀ xc Vᵀ)`` and the Gram matrices of A = U·S and V, all computed once
+    ((K × K) work, no pass over the data per K). A K is refused only if that RMS, less
+    a worst-case bound on the rounding of the sum, still exceeds the bound by a
+    relative 1e-6, so every K refused here a K-by-K search refuses too.
     """
     n_frames, width = xc.shape
     n_vertices = width // 3
@@ -194,18 +205,109 @@ def _choose_rank(
     slack = 8.0 * xc.size * np.finfo(np.float64).eps * total
     rms_low = np.sqrt(np.maximum(energy - slack, 0.0) / max(n_frames * n_vertices, 1))
     refused = rms_low > max_error_mm * (1.0 + 1e-6)
-    first = int(np.argmin(refused)) if not refused.all() else cap
-    if first == cap:
-        return cap
-    residual = xc.copy()
+    return int(np.argmin(refused)) if not refused.all() else cap
+
+
+def _first_within(
+    xc: np.ndarray,
+    u: np.ndarray,
+    s: np.ndarray,
+    vt: np.ndarray,
+    max_error_mm: float,
+    first: int,
+) -> int:
+    """The smallest K >= ``first`` whose residual passes the exact maximum test.
+
+    The test is the one a K-by-K search makes: the residual formed by subtracting
+    ``outer(u_i·s_i, vt_i)`` for i < K one after the other (float64), its Euclidean
+    error per (frame, vertex), and ``max <= max_error_mm``. Every entry of that
+    residual depends only on its own column of operations, so the same value can be
+    computed for a few entries alone, bit for bit. Two things make the search cheap:
+
+    - witnesses: entries that failed at an earlier checked K are carried along exactly
+      (O(witnesses) per K); a K is refused as soon as one of them still exceeds the
+      bound, which is the K-by-K search's own verdict for that K.
+    - a full check only where no witness refuses: the residual is brought up to K by
+      one BLAS product of the components since the last check, not bit for bit the
+      sequential sum, but both differ from the exact residual by at most
+      (K + 1)·u·S per entry (u the unit roundoff, S = max|xc| + Σ_i max|a_i|·max|vt_i|,
+      Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., §3.1); errors
+      farther than a margin above that from the bound are decided by the product, the
+      few inside it by their exact sequential value. Violators become witnesses.
+
+    So the K returned is the K-by-K search's, with a handful of full passes instead
+    of one per K.
+    """
+    n_frames, width = xc.shape
+    n_vertices = width // 3
+    cap = s.size
+    bound = max_error_mm
+    a = u * s  # the same products as u[:, i] * s[i]
+    eps = np.finfo(np.float64).eps
+    scale = float(np.abs(xc).max()) + np.cumsum(
+        np.abs(a).max(axis=0) * np.abs(vt).max(axis=1)
+    )
+    wf = np.empty(0, dtype=np.intp)  # witness frames
+    wc = np.empty((0, 3), dtype=np.intp)  # witness columns (x, y, z of a vertex)
+    wr = np.empty((0, 3))  # their sequential residual at the current rank
+    residual = xc.copy()  # the product-updated residual, at rank ``done``
+    done = 0
     for i in range(cap):
-        residual -= np.outer(u[:, i] * s[i], vt[i])
+        wr -= a[wf, i][:, None] * vt[i, wc]
         if i < first:
             continue
-        err = _euclidean_mm(residual.reshape(n_frames, n_vertices, 3)).max()
-        if err <= max_error_mm:
-            return i + 1
+        k = i + 1
+        if wf.size and (_euclidean_rows(wr) > bound).any():
+            continue
+        residual -= a[:, done:k] @ vt[done:k]
+        done = k
+        err = _euclidean_mm(residual.reshape(n_frames, n_vertices, 3))
+        margin = 4.0 * (k + 2) * eps * float(scale[i]) + 8.0 * eps * bound
+        near_f, near_v = np.nonzero(np.abs(err - bound) <= margin)
+        if near_f.size:
+            exact = _euclidean_rows(_sequential(xc, a, vt, near_f, near_v, k))
+            err[near_f, near_v] = np.where(exact > bound, np.inf, 0.0)
+        over = err > bound
+        if not over.any():
+            return k
+        of, ov = np.nonzero(over)
+        top = np.argsort(err[of, ov], kind="stable")[::-1][:_NEW_WITNESSES]
+        of, ov = of[top], ov[top]
+        wf = np.concatenate([wf, of])
+        wc = np.concatenate([wc, 3 * ov[:, None] + np.arange(3)])
+        wr = np.concatenate([wr, _sequential(xc, a, vt, of, ov, k)])
     return cap
+
+
+_NEW_WITNESSES = 256
+
+
+def _sequential(
+    xc: np.ndarray,
+    a: np.ndarray,
+    vt: np.ndarray,
+    frames: np.ndarray,
+    vertices: np.ndarray,
+    k: int,
+) -> np.ndarray:
+    """The rank-``k`` residual at (frame, vertex) pairs, as the K-by-K search forms it.
+
+    ``xc - outer(a_0, vt_0) - outer(a_1, vt_1) - …`` in that order, each product and
+    difference rounded once, for the chosen entries only: shape (n, 3), mm.
+    """
+    cols = 3 * vertices[:, None] + np.arange(3)
+    r = xc[frames[:, None], cols]
+    for i in range(k):
+        r -= a[frames, i][:, None] * vt[i, cols]
+    return r
+
+
+def _euclidean_rows(r: np.ndarray) -> np.ndarray:
+    """Length of each row of ``r`` (n, 3), the same operations as :func:`_euclidean_mm`."""
+    sq = r * r
+    out = sq[:, 0] + sq[:, 1]
+    out += sq[:, 2]
+    return np.sqrt(out, out=out)
 
 
 def _leading_svd(xc: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -260,12 +260,13 @@ def test_rank_choice_equals_a_search_over_every_k(d):
 
     Bounds are put half-way between successive errors of the search and just above
     each (the errors of an exactly low-rank clip beyond its rank are rounding noise,
-    and get bounds too), plus one below and one above every error."""
+    and get bounds too), exactly at each, plus one below and one above every error."""
     cap = 10
     _, errs = brute_force_rank(d, np.inf, cap)
     levels = np.unique(errs)
     bounds = [levels[0] * 0.5, levels[-1] * 2.0, *((levels[:-1] + levels[1:]) / 2)]
     bounds += list(levels * (1 + 1e-3))
+    bounds += list(levels)  # ties: the error equals the bound to the last bit
     for bound in bounds:
         expected, _ = brute_force_rank(d, bound, cap)
         clip = gltf.pca_morph_clip(d, max_error_mm=bound, max_components=cap)
@@ -275,6 +276,27 @@ def test_rank_choice_equals_a_search_over_every_k(d):
         if expected < cap:
             # float32 storage of ~10 mm values adds about a micrometre to the bound
             assert clip.max_mm <= bound + 1e-5
+
+
+def test_rank_choice_near_full_rank_equals_a_search_over_every_k():
+    """Full-rank noise, as measured markers have: K near n_frames, most K refused by
+    their maximum after the RMS bound has let them through (the witness and full-check
+    path). Bounds at the search's own errors for a spread of K (ties to the last bit),
+    half-way between, and just above."""
+    _, d = low_rank_clip(90, 40, rank=4, seed=21, noise_mm=0.2)
+    cap = 89
+    _, errs = brute_force_rank(d, np.inf, cap)
+    errs = np.array(errs)
+    picks = errs[[20, 40, 55, 60, 70, 80, 86]]
+    mids = (errs[[30, 50, 65, 75]] + errs[[31, 51, 66, 76]]) / 2
+    chosen = set()
+    for bound in [*picks, *mids, *(picks * (1 + 1e-9)), errs.min() * 0.5]:
+        within = np.flatnonzero(errs <= bound)  # the search's verdict for every K
+        expected = int(within[0]) + 1 if within.size else cap
+        clip = gltf.pca_morph_clip(d, max_error_mm=bound, max_components=cap)
+        assert clip.n_components == expected, bound
+        chosen.add(expected)
+    assert len(chosen) >= 6  # K spread out, the cap among them
 
 
 def test_noise_above_the_bound_reaches_the_cap_with_optimal_error():
