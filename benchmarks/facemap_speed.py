@@ -65,7 +65,9 @@ MAX_ERROR_MM = 0.1  # config facemap.max_error_mm
 
 _CHILD = (
     "import sys\n"
+    "import corpus_tools\n"
     "from corpus_tools.cli import main\n"
+    "print('child code', corpus_tools.__path__[0], file=sys.stderr)\n"
     "code = main()\n"
     "hwm = [l for l in open('/proc/self/status') if l.startswith('VmHWM')][0]\n"
     "print('child peak RSS', int(hwm.split()[1]) // 1024, 'MB', file=sys.stderr)\n"
@@ -226,15 +228,18 @@ def time_job(
     cmd = [sys.executable, "-c", _CHILD, "facemap", "--mesh", str(MESH)]
     cmd += ["--placement", str(PLACEMENT), "--layout", str(LAYOUT), "--pattern", "full"]
     if reference is not None:
-        cmd += ["--reference", str(reference)]
+        cmd += ["--reference", str(reference.resolve())]
     cmd += ["--face-dir", str(out_dir), "--summary", str(out_dir / "summary.json")]
     if jobs != 1:
         cmd += ["--jobs", str(jobs)]
-    cmd += [str(p) for p in paths]
+    cmd += [str(p.resolve()) for p in paths]
     env = dict(os.environ, PYTHONPATH=str(src), PYTHONDONTWRITEBYTECODE="1")
     before = os.times()
     t0 = time.perf_counter()
-    done = subprocess.run(cmd, env=env, capture_output=True, text=True, check=False)
+    # run in src: ``python -c`` puts the working directory first on sys.path
+    done = subprocess.run(
+        cmd, env=env, cwd=src, capture_output=True, text=True, check=False
+    )
     wall = time.perf_counter() - t0
     after = os.times()
     if done.returncode != 0:
@@ -245,7 +250,8 @@ def time_job(
     rss = [ln for ln in done.stderr.splitlines() if ln.startswith("child peak RSS")]
     if rss and jobs > 1:
         rss[-1] += " (the main process; each worker holds about one utterance more)"
-    label = "" if src == REPO else f", code of {src}"
+    code = [ln[11:] for ln in done.stderr.splitlines() if ln.startswith("child code")]
+    label = f", code in {code[0] if code else '?'}"
     print(
         f"job (--jobs {jobs}{label}): wall {wall:.2f} s, CPU {cpu:.2f} s, "
         f"{wall / len(paths) * 1e3:.1f} ms per utterance, {rss[-1] if rss else ''}"
