@@ -754,23 +754,38 @@ def bump_version(wf: Path) -> str:
 def classify_rerun(stats: dict[str, int], takes: list[str]) -> dict[str, Any]:
     """Split the re-run rules into the changed takes' jobs, pattern/corpus ones and others.
 
-    The pattern's ``plan`` reads the changed cut list and ``qc`` summarises the pattern;
-    ``release`` and ``all`` are the corpus. A take rule of another take, or a wildcard
-    rule's job (probe, sync: they do not read cuts), is unexpected; a changed take's
-    segment, normalize, facemap or qc_take job that did not re-run is missing.
+    The pattern's ``cut_list`` (the merged cut list) and ``plan`` read the changed cuts
+    and ``qc`` summarises the pattern; ``release``, ``viewer`` (it reads the release)
+    and ``all`` are the corpus. A take rule is either one rule per take (``segment_<spk>
+    _<pattern>_<take>``) or one wildcard rule (``segment``), whose job count must not
+    exceed the number of changed takes. Any other rule (probe, sync: they do not read
+    cuts), or a take rule of another take, is unexpected; a changed take's segment,
+    normalize, facemap or qc_take job that did not re-run is missing.
     """
     rules = {r: c for r, c in stats.items() if r != "total"}
     suffixes = tuple(f"_{SPEAKER}_{PATTERN}_{take}" for take in takes)
+    level = {"cut_list", "plan", "qc", "release", "viewer", "all"}
+    wildcard = {f for f in TAKE_FAMILIES if f in rules}
     expected = {f"{fam}{suffix}" for fam in TAKE_FAMILIES for suffix in suffixes}
-    level = {"plan", "qc", "release", "all"}
+    done = {r for r in rules if r.endswith(suffixes)}
+    done |= {f"{f}{suffix}" for f in wildcard for suffix in suffixes}
+    unexpected = [
+        r
+        for r in rules
+        if r not in level
+        and not r.endswith(suffixes)
+        and not (r in wildcard and rules[r] <= len(takes))
+    ]
+    missing = {
+        e for e in expected - done if not any(e.startswith(f + "_") for f in wildcard)
+    }
+    missing |= {f for f in wildcard if rules[f] < len(takes)}
     return {
         "rules": rules,
         "jobs": stats.get("total", 0),
         "pattern_or_corpus_level": sorted(r for r in rules if r in level),
-        "unexpected": sorted(
-            r for r in rules if r not in level and not r.endswith(suffixes)
-        ),
-        "missing": sorted(expected - set(rules)),
+        "unexpected": sorted(unexpected),
+        "missing": sorted(missing),
     }
 
 
