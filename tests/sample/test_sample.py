@@ -120,7 +120,9 @@ def test_raw_layout_and_counts(session, info, layout):
         assert list(cuts.columns) == ["item_id", "take", "tc_in", "tc_out"]
         assert cuts["item_id"].is_unique
         script = _tsv(root / pattern / "script.tsv")
-        assert list(script.columns) == ["take", "item_id"]
+        # the text of every row (kana, one per mora; tests/sample/test_text.py)
+        assert list(script.columns) == ["take", "item_id", "text"]
+        assert script["text"].map(lambda t: isinstance(t, str) and t.strip() != "").all()
         assert set(script["take"]) == set(takes["take"])
         assert set(cuts["item_id"]) < set(script["item_id"])  # a skipped item: no cut
         assert set(script["item_id"]) <= set(inventory)
