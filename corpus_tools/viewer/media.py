@@ -8,6 +8,7 @@ release without proxies can be viewed too. The DV stays the source of truth eith
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import tempfile
 from pathlib import Path
@@ -40,11 +41,22 @@ def encode_preview(dv: Path, wav: Path, out: Path, n_frames: int) -> None:
         )
 
 
+def write_mp4(utt: Utterance, out: Path) -> str:
+    """Write the utterance's MP4 to ``out``: a copy of the release's proxy, or one
+    encoded from the DV clip by :func:`encode_preview`. Returns where it came from
+    (``proxy`` or ``encoded from DV``)."""
+    if utt.mp4_path is not None:
+        shutil.copyfile(utt.mp4_path, out)
+        return "proxy"
+    encode_preview(utt.path("video"), utt.path("audio"), out, int(utt.n_video_frames))
+    return "encoded from DV"
+
+
 def mp4_bytes(utt: Utterance) -> tuple[bytes, str]:
     """The utterance's MP4 and where it came from (``proxy`` or ``encoded from DV``)."""
     if utt.mp4_path is not None:
         return utt.mp4_path.read_bytes(), "proxy"
     with tempfile.TemporaryDirectory(prefix="corpus-view-") as tmp:
         out = Path(tmp) / "preview.mp4"
-        encode_preview(utt.path("video"), utt.path("audio"), out, int(utt.n_video_frames))
-        return out.read_bytes(), "encoded from DV"
+        source = write_mp4(utt, out)
+        return out.read_bytes(), source

@@ -37,7 +37,7 @@ from corpus_tools.dataset import Release, Utterance
 from corpus_tools.errors import CorpusError
 from corpus_tools.timecode import MOCAP_FRAME_PERIOD_S
 from corpus_tools.viewer import EMBED_MAX_MB
-from corpus_tools.viewer.media import mp4_bytes
+from corpus_tools.viewer.media import mp4_bytes, write_mp4
 
 BUNDLE = "three-gltf.min.js"
 
@@ -107,13 +107,7 @@ def linked_payload(utt: Utterance, files: Path) -> dict[str, object]:
     The page refers to both by URLs relative to itself.
     """
     uid = utt.utterance_id
-    mp4 = files / f"{uid}.mp4"
-    if utt.mp4_path is not None:
-        shutil.copyfile(utt.mp4_path, mp4)
-        source = "proxy"
-    else:
-        video, source = mp4_bytes(utt)
-        write_bytes_atomic(mp4, video)
+    source = write_mp4(utt, files / f"{uid}.mp4")
     media = _script_json(utterance_media(utt))
     script = f"corpusViewerMedia({_script_json(uid)},{media});\n"
     write_bytes_atomic(files / f"{uid}.js", script.encode("utf-8"))
