@@ -316,12 +316,16 @@ def snapshot(dest: Path, source: str) -> dict[str, Any]:
     return info
 
 
-def write_config(wf: Path, raw: Path) -> None:
-    """Point the scratch workflow at the benchmark speaker only."""
+def write_config(wf: Path, raw: Path, *, proxies: bool = True) -> None:
+    """Point the scratch workflow at the benchmark speaker only (``proxies`` False: no
+    MP4 proxies and no viewer pages, config ``proxy.enabled``/``viewer.enabled``)."""
     cfg_path = wf / "config" / "config.yaml"
     cfg = yaml.safe_load(cfg_path.read_text())
     cfg["corpus"]["name"] = CORPUS_NAME
     cfg["speakers"] = [SPEAKER]
+    if not proxies:
+        cfg.setdefault("proxy", {})["enabled"] = False
+        cfg.setdefault("viewer", {})["enabled"] = False
     cfg_path.write_text(yaml.safe_dump(cfg, sort_keys=False))
     speaker = {
         "id": SPEAKER,
@@ -950,6 +954,15 @@ def print_report(fig: dict[str, Any]) -> None:
             f"{_fmt(st['declared_mb']):>7s} {ratio:>8s} "
             f"{_rate(st['declared_mb'], st['sum_s']):>5s}"
         )
+    bare = fig.get("build_without_proxies")
+    if bare is not None:
+        print()
+        print(
+            f"build without MP4 proxies and viewer pages: {bare['wall_s']:.1f} s, "
+            f"{_fmt(bare['cpu_s'])} s CPU, {bare['job_stats'].get('total')} jobs, load "
+            f"mean {bare['load_mean']}; summed job s: "
+            + ", ".join(f"{fam} {_fmt(st['sum_s'])}" for fam, st in bare["stages"].items())
+        )
     print()
     fams = fig.get("take_families", list(TAKE_FAMILIES))
     print(
@@ -1034,6 +1047,13 @@ def main(argv: list[str] | None = None) -> int:
         help="skip benchmarks/dag_growth.py (snakemake -n on 1, 4, 16 patterns)",
     )
     parser.add_argument(
+        "--no-without-proxies",
+        dest="without_proxies",
+        action="store_false",
+        help="skip the build without MP4 proxies and viewer pages (run before the "
+        "full build, in its own copy of the workflow, to say what they add)",
+    )
+    parser.add_argument(
         "--json",
         type=Path,
         default=Path(tempfile.gettempdir()) / "full_session.json",
@@ -1046,7 +1066,7 @@ def main(argv: list[str] | None = None) -> int:
     work.mkdir(parents=True, exist_ok=True)
     marker = work / ".full_session"
     if marker.exists():  # a previous run of this script: drop its build, keep raw/
-        for name in ("wf", "view", "logs", "floor-copy", "growth"):
+        for name in ("wf", "wf-noproxy", "view", "logs", "floor-copy", "growth"):
             shutil.rmtree(work / name, ignore_errors=True)
     elif any(work.iterdir()):
         raise SystemExit(f"{work}: not empty and not a work directory of this script")
@@ -1174,6 +1194,12 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
         "rules": len(Path(lst.log).read_text().split()),
         "cpu_s": quick_cpu,  # median CPU s per quick command (filled as they run)
     }
+
+    # the build without MP4 proxies and viewer pages, in its own copy (then removed)
+    if args.without_proxies:
+        fig["build_without_proxies"] = build_without_proxies(
+            args, wf, work, view, env, logs, sm
+        )
 
     # the full build
     _step(f"full build: snakemake -c{args.cores} ({planned.get('total')} jobs planned)")
@@ -1308,6 +1334,46 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
     return fig
 
 
+def build_without_proxies(
+    args: argparse.Namespace,
+    wf: Path,
+    work: Path,
+    view: Path,
+    env: dict[str, str],
+    logs: Path,
+    sm: str,
+) -> dict[str, Any]:
+    """Build the same session with ``proxy.enabled`` and ``viewer.enabled`` false in a
+    copy of the snapshot ``wf`` (its own results and release), and remove the copy."""
+    bare = work / "wf-noproxy"
+    shutil.copytree(wf, bare, symlinks=True)
+    write_config(bare, view, proxies=False)
+    benv = dict(env)
+    benv["PYTHONPATH"] = str(bare) + os.pathsep + env.get("PYTHONPATH", "")
+    _step(f"build without MP4 proxies and viewer pages: snakemake -c{args.cores}")
+    poller = Poller(time.monotonic())
+    result = run(
+        [sm, f"-c{args.cores}"], cwd=bare, env=benv, log=logs / "build_noproxy.log",
+        poller=poller,
+    )  # fmt: skip
+    _step(f"built without proxies in {result.wall_s:.0f} s (exit {result.returncode})")
+    text = Path(result.log).read_text()
+    jobs = read_benchmarks(bare, log_text=text)
+    loads = [one for _, one, _, _ in poller.load] or [0.0]
+    out = {
+        "wall_s": result.wall_s,
+        "returncode": result.returncode,
+        "cpu_s": result.cpu_s,
+        "job_stats": job_stats(text),
+        "load_mean": round(sum(loads) / len(loads), 2),
+        "stages": stage_table(jobs, list(poller.procs.values())),
+    }
+    if result.returncode != 0:
+        out["log_tail"] = _tail(result.log, 80)
+    shutil.rmtree(bare, ignore_errors=True)
+    return out
+
+
 def _proxy_line(stages: dict[str, Any]) -> str:
     """What the MP4 proxy stage adds (a family named like ``proxy``/``mp4``), if any."""
     fams = [f for f in stages if "proxy" in f or "mp4" in f]
@@ -1332,6 +1398,23 @@ def targets(fig: dict[str, Any]) -> dict[str, Any]:
             f"hashlib {f['floor_s']:.0f} s; {fig['ratio_build_floor_sha256sum']:.2f}x "
             f"cp + sha256sum {f['floor_sha256sum_s']:.0f} s); " + _proxy_line(b["stages"]),
         },
+    }
+    bare = fig.get("build_without_proxies")
+    if bare is not None:
+        ok_bare = bare["returncode"] == 0
+        ratio_bare = bare["wall_s"] / f["floor_s"]
+        with_without = b["wall_s"] / bare["wall_s"]
+        out["build without proxies and viewer <= 2x honest floor"] = {
+            "met": ok_bare and ratio_bare <= TARGET_FLOOR_RATIO,
+            "figure": f"{ratio_bare:.2f}x ({bare['wall_s']:.0f} s vs {f['floor_s']:.0f} s; "
+            f"load mean {bare['load_mean']})",
+        }
+        out["build with proxies and viewer <= 2x the build without (issue 16)"] = {
+            "met": ok and ok_bare and with_without <= 2.0,
+            "figure": f"{with_without:.2f}x "
+            f"({b['wall_s']:.0f} s vs {bare['wall_s']:.0f} s)",
+        }
+    out |= {
         "no-op rebuild <= 2 s": {
             "met": fig["noop"]["nothing_to_do"] and fig["noop"]["wall_s"] <= TARGET_NOOP_S,
             "figure": f"{fig['noop']['wall_s']:.2f} s",

@@ -57,9 +57,12 @@ facemap:
   max_error_mm: 0.1
   max_components: 512
 
-# MP4 proxies (video_mp4/<item>.mp4): libx264 preset chosen by benchmarks/proxy_speed.py,
-# quality (crf), keyframe distance in frames (seeking), AAC bit rate
+# MP4 proxies (video_mp4/<item>.mp4): whether the release has them (false: a release of
+# the studio formats only; the viewer then encodes its videos from the DV), libx264
+# preset chosen by benchmarks/proxy_speed.py, quality (crf), keyframe distance in frames
+# (seeking), AAC bit rate
 proxy:
+  enabled: true
   preset: ultrafast
   crf: 23
   keyint: 15
@@ -67,6 +70,8 @@ proxy:
 
 # Viewer pages (results/viewer/<speaker>-<pattern>.html): a pattern whose media (MP4,
 # face clips, markers) exceed embed_max_mb MB links them in a _files directory beside
-# its page instead of embedding them (a full-size pattern holds about 600 MB)
+# its page instead of embedding them (a full-size pattern holds about 600 MB); enabled:
+# false leaves the pages out of the build (`corpus-tools view` writes one on demand)
 viewer:
+  enabled: true
   embed_max_mb: 64

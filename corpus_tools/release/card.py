@@ -45,6 +45,12 @@ pipeline (`corpus-tools`, one command per stage, run by Snakemake):
 6. *proxy*: encodes each clip and its audio as an H.264 + AAC MP4 for playback;
 7. *release*: the index, this card, `croissant.json` and the BagIt bag with SHA-256
    manifests."""
+_MADE_NO_PROXY = _MADE.replace(
+    "6. *proxy*: encodes each clip and its audio as an H.264 + AAC MP4 for playback;\n"
+    "7. *release*",
+    "6. *release*",
+)
+"""The steps of a release built without MP4 proxies (config ``proxy.enabled: false``)."""
 
 _TIME = """\
 * **Video** (`video/*.dv`, `video_mp4/*.mp4`): frame `k` of a clip is at
@@ -58,6 +64,16 @@ _TIME = """\
   `i / 48000` s; a clip of `n` video frames has `floor(n * 8008 / 5 + 1/2)` samples.
   The MP4's AAC priming (1024 samples) is skipped by its edit list.
 * Video frame 0, mocap frame 0 and audio sample 0 of a clip are the same instant."""
+_TIME_NO_PROXY = (
+    _TIME.replace("(`video/*.dv`, `video_mp4/*.mp4`)", "(`video/*.dv`)")
+    .replace(
+        "\n  `HH:MM:SS;FF`. The MP4 has exactly the DV's frames at the same instants.",
+        "\n  `HH:MM:SS;FF`.",
+    )
+    .replace("(`audio/*.wav`, the MP4's sound)", "(`audio/*.wav`)")
+    .replace("\n  The MP4's AAC priming (1024 samples) is skipped by its edit list.", "")
+)
+"""The time base of a release without MP4 proxies."""
 
 _UNITS = """\
 * Positions and translations in millimetres; the glTF face clips in metres.
@@ -163,6 +179,7 @@ def dataset_card(
         Tool name -> version, as in ``bag-info.txt``.
     """
     title = about.title or name
+    has_mp4 = any("/video_mp4/" in path for path in digests)
     head = [f"# {title} {version}", ""]
     if about.description:
         head += [about.description.strip(), ""]
@@ -186,8 +203,8 @@ def dataset_card(
         "files relative to `data/`. Open it with pandas, DuckDB or pyarrow and pick "
         f"utterances from it; `{CROISSANT_NAME}` (Croissant 1.0) describes the same "
         "files and tables for machine-learning tools.",
-        "## How it was made\n\n" + _MADE,
-        "## Time base and frames\n\n" + _TIME,
+        "## How it was made\n\n" + (_MADE if has_mp4 else _MADE_NO_PROXY),
+        "## Time base and frames\n\n" + (_TIME if has_mp4 else _TIME_NO_PROXY),
         "## Units and coordinate frames\n\n" + _UNITS,
         "## Marker map\n\n" + _marker_map(layouts or {}),
         "## Licence\n\n" + (about.license or "Not stated in the configuration."),

@@ -170,3 +170,44 @@ def test_the_card_says_what_is_in_the_bag(release):
     assert verify_release(result.release_dir).ok
     tags = (result.release_dir / "tagmanifest-sha256.txt").read_text()
     assert "  README.md\n" in tags and "  croissant.json\n" in tags
+
+
+def test_a_card_without_proxies_does_not_mention_mp4():
+    """A release built with proxy.enabled false: the card names no MP4 step, file or
+    sound, and keeps the DV/WAV time base."""
+    from types import SimpleNamespace
+
+    import pyarrow as pa
+
+    from corpus_tools.release.card import dataset_card
+
+    index = pa.table(
+        {
+            "speaker": ["S1"],
+            "pattern": ["full"],
+            "category": ["word"],
+            "duration_s": [1.5],
+        }
+    )
+
+    def card(kinds):
+        digests = {
+            f"data/S1/full/{kind}/w001.{ext}": SimpleNamespace(
+                sha256="0" * 64, size_bytes=10
+            )
+            for kind, ext in kinds
+        }
+        return dataset_card(
+            name="c", version="1.0.0", root_sha256="f" * 64, digests=digests,
+            index=index, about=ABOUT,
+        )  # fmt: skip
+
+    studio = [("video", "dv"), ("audio", "wav"), ("markers", "parquet")]
+    with_mp4 = card([*studio, ("video_mp4", "mp4")])
+    without = card(studio)
+    assert "*proxy*" in with_mp4 and "MP4" in with_mp4
+    assert "mp4" not in without.lower(), [
+        line for line in without.splitlines() if "mp4" in line.lower()
+    ]
+    assert "6. *release*" in without and "k * 1001 / 30000" in without
+    assert "`data/<speaker>/<pattern>/video/<item>.dv` | 1 |" in without

@@ -101,3 +101,31 @@ def test_second_speaker_takes_one_file_and_one_line(tmp_path):
     assert f02_takes
     for take in f02_takes:
         assert jobs[f"segment F02/forehead/{take}"] == 1
+
+
+def test_proxies_and_viewer_can_be_switched_off(tmp_path):
+    """proxy.enabled / viewer.enabled false: no proxy or viewer job is planned, and the
+    release's command lists no video_mp4 directory or proxy record."""
+    work = copy_workflow(tmp_path / "wf")
+
+    def off(config):
+        config["proxy"]["enabled"] = False
+        config["viewer"]["enabled"] = False
+
+    _set_config(work, off)
+    jobs = planned_jobs(work)
+    assert not [job for job in jobs if job.startswith(("proxy", "viewer"))], jobs
+    takes = sum(
+        len((work / "config/sample/SAMPLE" / p / "takes.tsv").read_text().splitlines()) - 1
+        for p in ("full", "half", "forehead")
+    )
+    assert sum(n for job, n in jobs.items() if job.startswith("segment ")) == takes
+    assert jobs["release"] == 1
+    result = run_snakemake(work, "-n", "-p")
+    assert result.returncode == 0, result.stderr[-2000:]
+    release = [
+        line for line in result.stdout.splitlines() if "corpus-tools release" in line
+    ]
+    assert len(release) == 1, result.stdout[-2000:]
+    assert "/full_t1/video" in release[0] and "/full_t1/face" in release[0]
+    assert "video_mp4" not in release[0] and ".proxy.json" not in release[0]

@@ -374,8 +374,14 @@ def take_record(speaker, pattern, take, stage):
 
 
 def take_stages(pattern):
-    """The take jobs of a pattern (no face mapping for the forehead pattern)."""
-    return [s for s in TAKE_KINDS if s != "facemap" or has_face(pattern)]
+    """The take jobs of a pattern (no face mapping for the forehead pattern; no proxies
+    when config proxy.enabled is false)."""
+    return [
+        s
+        for s in TAKE_KINDS
+        if (s != "facemap" or has_face(pattern))
+        and (s != "proxy" or config["proxy"]["enabled"])
+    ]
 
 
 def all_take_dirs():
@@ -542,7 +548,9 @@ def qc_outputs():
 
 
 def viewer_pages():
-    """Every viewer page (rule all asks for them)."""
+    """Every viewer page (rule all asks for them; none when viewer.enabled is false)."""
+    if not config["viewer"]["enabled"]:
+        return []
     return [
         f"results/viewer/{sid}-{pattern}.html"
         for sid, patterns in SESSION.items()

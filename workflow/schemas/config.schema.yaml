@@ -93,6 +93,12 @@ properties:
     additionalProperties: false
     default: {}
     properties:
+      enabled:
+        description: >-
+          write the MP4 proxies (video_mp4/<item>.mp4) into the release; false builds
+          the release without them (the viewer then encodes its videos from the DV)
+        type: boolean
+        default: true
       preset:
         enum: [ultrafast, superfast, veryfast, faster, fast, medium, slow, slower, veryslow]
         default: ultrafast
@@ -104,6 +110,12 @@ properties:
     additionalProperties: false
     default: {}
     properties:
+      enabled:
+        description: >-
+          write the viewer pages (results/viewer/<speaker>-<pattern>.html); false
+          leaves them out of the build (`corpus-tools view` still writes one on demand)
+        type: boolean
+        default: true
       embed_max_mb:
         description: >-
           largest viewer page, in MB of media (MP4 proxies, face clips, markers), that
