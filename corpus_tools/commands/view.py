@@ -40,6 +40,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "a larger one links its media in <speaker>-<pattern>_files/ beside it; "
         "0: always link",
     )
+    p.add_argument(
+        "--reuse-dir",
+        help="keep a linked page's media here and link them back on the next run for "
+        "the utterances whose release files are unchanged (a cache; the workflow's "
+        "results/reuse/viewer)",
+    )
     p.add_argument("--verify", action="store_true", help="re-hash the release first")
     p.set_defaults(func=run)
     return p
@@ -60,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
         item=args.item,
         skipped=skipped,
         embed_max_mb=args.embed_max_mb,
+        reuse_dir=args.reuse_dir,
     )
     for path in pages:
         print(path)

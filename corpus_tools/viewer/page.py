@@ -16,6 +16,12 @@ A page is written in one of two modes, chosen by the size of what it shows:
   ``<id>.js`` that hands the page the ``.glb`` and markers when the utterance is picked
   (a classic ``<script>`` loads from ``file://``, where ``fetch`` is refused). Keep the
   page and its ``_files`` directory together.
+
+With a reuse directory (:class:`corpus_tools.reuse.ReuseStore`, the workflow's
+``results/reuse/viewer/``) an utterance whose release files are the same files as at
+the last run (same identity: a new release version links unchanged files) gets its
+``_files`` entries linked back instead of copied and re-read, so a rebuild after one
+changed cut writes the page and that utterance's media only.
 """
 
 from __future__ import annotations
@@ -35,6 +41,7 @@ import numpy as np
 from corpus_tools.atomic import write_bytes_atomic
 from corpus_tools.dataset import Release, Utterance
 from corpus_tools.errors import CorpusError
+from corpus_tools.reuse import ReuseStore, file_identity, fingerprint
 from corpus_tools.timecode import MOCAP_FRAME_PERIOD_S
 from corpus_tools.viewer import EMBED_MAX_MB
 from corpus_tools.viewer.media import mp4_bytes, write_mp4
@@ -99,18 +106,38 @@ def _script_json(value: object) -> str:
     return json.dumps(value, separators=(",", ":")).replace("</", "<\\/")
 
 
-def linked_payload(utt: Utterance, files: Path) -> dict[str, object]:
+def linked_payload(
+    utt: Utterance, files: Path, store: ReuseStore | None = None
+) -> dict[str, object]:
     """Write one utterance's media into ``files`` and return what the linked page lists.
 
     ``<id>.mp4`` is the release's proxy, copied (or one encoded from the DV clip);
     ``<id>.js`` calls ``corpusViewerMedia(id, media)`` with :func:`utterance_media`.
-    The page refers to both by URLs relative to itself.
+    The page refers to both by URLs relative to itself. With a ``store``, both are
+    linked from it when the utterance's release files have the identities they had
+    when they were stored (:func:`corpus_tools.reuse.fingerprint` of the id and of the
+    identities of the MP4, or DV and WAV, the glb and the markers).
     """
     uid = utt.utterance_id
-    source = write_mp4(utt, files / f"{uid}.mp4")
-    media = _script_json(utterance_media(utt))
-    script = f"corpusViewerMedia({_script_json(uid)},{media});\n"
-    write_bytes_atomic(files / f"{uid}.js", script.encode("utf-8"))
+    finals = {"video_mp4": files / f"{uid}.mp4", "media": files / f"{uid}.js"}
+    sources = (
+        [utt.mp4_path]
+        if utt.mp4_path is not None
+        else [utt.path("video"), utt.path("audio")]
+    )
+    key = fingerprint(
+        "viewer",
+        uid,
+        [file_identity(p) for p in [*sources, utt.path("face_glb"), utt.path("markers")]],
+    )
+    source = "proxy" if utt.mp4_path is not None else "encoded from DV"
+    if store is None or not store.fetch(key, finals):
+        source = write_mp4(utt, finals["video_mp4"])
+        media = _script_json(utterance_media(utt))
+        script = f"corpusViewerMedia({_script_json(uid)},{media});\n"
+        write_bytes_atomic(finals["media"], script.encode("utf-8"))
+        if store is not None:
+            store.keep(key, finals)
     base = urllib.parse.quote(files.name)
     name = urllib.parse.quote(uid)
     return {
@@ -156,6 +183,7 @@ def write_pages(
     item: str | Iterable[str] | None = None,
     skipped: list[str] | None = None,
     embed_max_mb: float = EMBED_MAX_MB,
+    reuse_dir: str | Path | None = None,
 ) -> list[Path]:
     """Write ``<out_dir>/<speaker>-<pattern>.html`` per speaker and pattern selected.
 
@@ -163,6 +191,9 @@ def write_pages(
     bytes) is written linked, with its media in ``<speaker>-<pattern>_files/`` beside
     it; a smaller one embeds them (``embed_max_mb=0``: every page linked). A
     ``_files`` directory left by an earlier page of the same name is replaced.
+    ``reuse_dir``: a linked page's media are kept there by fingerprint (a cache, one
+    store per page, ``<reuse_dir>/<speaker>-<pattern>``) and linked back when the
+    utterance's release files are unchanged (see the module).
 
     Utterances without markers or a face clip (the forehead pattern) have nothing for
     the page's face and marker panels: they are left out, and their ids appended to
@@ -188,7 +219,9 @@ def write_pages(
         shutil.rmtree(files, ignore_errors=True)
         if media_bytes(utts) > embed_max_mb * 1e6:
             files.mkdir()
-            payloads = [linked_payload(u, files) for u in utts]
+            store = ReuseStore(None if reuse_dir is None else Path(reuse_dir) / files.stem)
+            payloads = [linked_payload(u, files, store) for u in utts]
+            store.prune()
         else:
             payloads = [utterance_payload(u) for u in utts]
         write_bytes_atomic(path, page_html(title, payloads).encode("utf-8"))

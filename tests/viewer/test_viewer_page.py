@@ -195,3 +195,34 @@ def test_screenshot_is_not_blank(chromium, pages, tmp_path):
     # the face panel (top right) shows a lit mesh, not only the dark background
     face = img[100:h, w + 20 : -20]
     assert (face.mean(axis=2) > 120).mean() > 0.05
+
+
+def test_linked_media_of_unchanged_utterances_are_linked_back(sample_release, tmp_path):
+    """With a reuse directory, a second run links the media of the utterances whose
+    release files are the same files, and writes those of a changed one anew; the
+    pages and every _files byte are what a run without reuse writes."""
+    copy = tmp_path / "release"
+    shutil.copytree(sample_release, copy, copy_function=os.link)
+    reuse = tmp_path / "reuse"
+    kwargs = {"pattern": "full", "embed_max_mb": 0, "reuse_dir": reuse}
+    (first,) = write_pages(open_release(copy), tmp_path / "first", **kwargs)
+    release = open_release(copy)
+    ids = [u.utterance_id for u in release.utterances(pattern="full")]
+    changed = ids[1]
+    glb = release[changed].path("face_glb")
+    data = glb.read_bytes()
+    glb.unlink()  # a new file with the same bytes: what a re-run facemap job leaves
+    glb.write_bytes(data)
+    (second,) = write_pages(open_release(copy), tmp_path / "second", **kwargs)
+    (plain,) = write_pages(
+        open_release(copy), tmp_path / "plain", pattern="full", embed_max_mb=0
+    )
+    assert second.read_bytes() == plain.read_bytes() == first.read_bytes()
+    a, b, c = (p.with_name(p.stem + "_files") for p in (first, second, plain))
+    assert sorted(os.listdir(b)) == sorted(os.listdir(c)) == sorted(os.listdir(a))
+    for uid in ids:
+        for ext in ("mp4", "js"):
+            name = f"{uid}.{ext}"
+            assert (b / name).read_bytes() == (c / name).read_bytes(), name
+            same = os.stat(b / name).st_ino == os.stat(a / name).st_ino
+            assert same == (uid != changed), (name, same)

@@ -31,8 +31,11 @@ rule viewer:
         release=f"{config['corpus'].get('root', 'corpus')}/{RELEASE_NAME}",
         out=lambda w, output: Path(output[0]).parent,
         embed_max_mb=config["viewer"]["embed_max_mb"],
+        # a linked page's unchanged utterances are linked from here (a cache)
+        reuse="results/reuse/viewer",
     shell:
         "corpus-tools view {params.release:q} --out {params.out:q}"
         " --speaker {wildcards.speaker:q} --pattern {wildcards.pattern:q}"
-        " --embed-max-mb {params.embed_max_mb} > {log:q} 2>&1"
+        " --embed-max-mb {params.embed_max_mb} --reuse-dir {params.reuse:q}"
+        " > {log:q} 2>&1"
         " && mkdir -p {output.files:q}"
