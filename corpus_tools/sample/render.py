@@ -118,10 +118,12 @@ def draw_polyline(
     p = (a[:, None] + t * (b - a)[:, None]).reshape(-1, 2)
     c = np.rint(p[:, 0]).astype(np.int64)
     r = np.rint(p[:, 1]).astype(np.int64)
-    for dc, dr in ((0, 0), (1, 0), (0, 1), (1, 1)):
-        cc, rr = c + dc, r + dr
-        inside = (cc >= 0) & (cc < img.shape[1]) & (rr >= 0) & (rr < img.shape[0])
-        img[rr[inside], cc[inside]] = color
+    # the 2 x 2 pixels at and right/below each sample point, set in one assignment
+    height, width = img.shape[:2]
+    cc = (c[None] + np.array([0, 1, 0, 1])[:, None]).ravel()
+    rr = (r[None] + np.array([0, 0, 1, 1])[:, None]).ravel()
+    inside = (cc >= 0) & (cc < width) & (rr >= 0) & (rr < height)
+    img[rr[inside], cc[inside]] = color
 
 
 def draw_dots(
@@ -167,7 +169,11 @@ class FaceRenderer:
         self._rest_gap_mm = rest_gap  # lip thickness at rest, per column of the mouth
         grad = np.linspace(0.0, 1.0, HEIGHT)[:, None, None]
         bg = _BG_TOP * (1.0 - grad) + _BG_BOTTOM * grad
-        self._background = np.broadcast_to(bg, (HEIGHT, WIDTH, 3)).astype(np.uint8)
+        # C order: each frame starts as a plain copy of it (a broadcast's astype keeps
+        # the broadcast's stride order, and copying that transposes every frame)
+        self._background = np.ascontiguousarray(
+            np.broadcast_to(bg, (HEIGHT, WIDTH, 3)).astype(np.uint8)
+        )
         ang = np.linspace(0.0, 2.0 * np.pi, 72, endpoint=False)
         self._head_outline = np.stack(
             [82.0 * np.cos(ang), -28.0 + 104.0 * np.sin(ang), np.zeros_like(ang)], axis=1

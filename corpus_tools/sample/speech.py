@@ -201,20 +201,24 @@ def _formant_filter(
 
     ``formants_hz`` is ``(n_frames, n_formants)``, one row per ``_FRAME_S`` frame; the
     filter state is carried from frame to frame so the trajectory glides without clicks.
+    A run of frames with the same frequency is one filter call: the recursion is the
+    same, sample by sample, as frame by frame with the state carried over.
     """
     frame = round(_FRAME_S * rate_hz)
     y = x.astype(np.float64)
+    n_frames = min(formants_hz.shape[0], -(-y.shape[0] // frame))
     for k, bw in enumerate(bandwidths_hz):
         r = np.exp(-np.pi * bw / rate_hz)
+        col = formants_hz[:n_frames, k]
+        first = np.flatnonzero(np.concatenate([[True], col[1:] != col[:-1]]))
+        c = 2.0 * r * np.cos(2.0 * np.pi * col[first] / rate_hz)
+        bounds = (np.append(first, n_frames) * frame).tolist()
         zi = np.zeros(2)
         out = np.empty_like(y)
-        for f in range(formants_hz.shape[0]):
-            seg = slice(f * frame, min((f + 1) * frame, y.shape[0]))
-            if seg.start >= y.shape[0]:
-                break
-            c = 2.0 * r * np.cos(2.0 * np.pi * formants_hz[f, k] / rate_hz)
-            a = np.array([1.0, -c, r * r])
-            b = np.array([1.0 - c + r * r])
+        for i, ci in enumerate(c.tolist()):
+            seg = slice(bounds[i], min(bounds[i + 1], y.shape[0]))
+            a = np.array([1.0, -ci, r * r])
+            b = np.array([1.0 - ci + r * r])
             out[seg], zi = signal.lfilter(b, a, y[seg], zi=zi)
         y = out
     return y
