@@ -1,16 +1,20 @@
-"""The sample corpus built through a real SLURM cluster, with the committed record's bytes.
+"""The sample corpus rebuilt through a real SLURM cluster: the committed record's bytes.
 
-`snakemake --profile workflow/profiles/slurm` in a scratch copy submits every job with
-sbatch (snakemake-executor-plugin-slurm) to the single-node cluster of
-`tools/slurm/cluster.sh`; SLURM's own job-completion log (jobcomp/filetxt, what
-`sacct --completion` reads) must then hold one completed job per submitted job, run
-in the workflow's directory, and the release's manifest and version record must equal
-the committed `manifests/<release>/` byte for byte.
+`snakemake --profile workflow/profiles/slurm` submits every job with sbatch
+(snakemake-executor-plugin-slurm) to the single-node cluster of `tools/slurm/cluster.sh`.
+It runs in a hard-linked copy of the shared sample build (``conftest.sample_build``)
+from which every product of the `full` pattern (probes, syncs, tape fit, reference,
+plan, cuts, take directories and their reuse caches, QC), the release and the viewer
+pages are removed: so a job of every rule of a face pattern, and the corpus-level ones,
+run through SLURM from nothing, while the other two patterns' products stay as the
+local build left them. SLURM's own job-completion log (jobcomp/filetxt, what `sacct
+--completion` reads) must then hold one completed job per submitted job, run in the
+workflow's directory, and the release's manifest and version record must equal the
+committed `manifests/<release>/` byte for byte.
 
 The cluster is the one `.ci/run` brings up; if none answers, the test brings one up
 itself as root (and takes it down after), fails when `CORPUS_SLURM_REQUIRED=1` (CI)
 says it must run, and is skipped otherwise (see README, "Building on a cluster").
-The raw sample session is the one the suite already generated (`sample_session`).
 """
 
 from __future__ import annotations
@@ -100,15 +104,43 @@ def _jobcomp_records(path: Path) -> dict[str, dict[str, str]]:
     return records
 
 
+REBUILT = "full"
+"""The pattern whose every product is removed and rebuilt through SLURM."""
+
+REBUILT_RULES = {
+    "probe", "sync", "fit_tape_drift", "reference", "plan", "cut_list", "segment",
+    "normalize", "facemap", "facemap_figure", "proxy", "qc_take", "qc", "release",
+    "viewer",
+}  # fmt: skip
+"""Rules with a job in that rebuild: every rule of a face pattern and the corpus's."""
+
+JOB_RULE = re.compile(r"^(?:local)?rule (\w+):\n(?:    .*\n)*?    jobid: (\d+)$", re.M)
+
+
 @pytest.fixture(scope="module")
-def slurm_build(cluster, sample_session, tmp_path_factory):
-    work = copy_workflow(tmp_path_factory.mktemp("slurm") / "wf")
-    # the committed record is what the build must reproduce: the release writes its own
-    shutil.rmtree(work / "manifests" / RELEASE, ignore_errors=True)
-    speaker = yaml.safe_load((work / "config/speakers/SAMPLE.yaml").read_text())
-    raw = work / speaker["raw"]
-    raw.parent.mkdir(parents=True)
-    raw.symlink_to(sample_session, target_is_directory=True)  # read only, never written
+def slurm_build(cluster, sample_build, tmp_path_factory):
+    work = tmp_path_factory.mktemp("slurm") / "wf"
+    # Hard links for the bulk (the jobs write their products atomically: new files,
+    # never into a linked one); real copies of what Snakemake or a shell redirect may
+    # rewrite in place.
+    subprocess.run(["cp", "-al", str(sample_build), str(work)], check=True)
+    for sub in (".snakemake", "logs", "results/benchmarks"):
+        if (sample_build / sub).exists():
+            shutil.rmtree(work / sub)
+            shutil.copytree(sample_build / sub, work / sub, symlinks=True)
+    # up to date first (another module may have edited and restored a file)
+    local = run_snakemake(work, "-c2")
+    assert local.returncode == 0, local.stderr[-3000:]
+    for sub in (
+        f"corpus/{RELEASE}",  # the committed record is what the rebuild must reproduce
+        f"manifests/{RELEASE}",
+        "results/release",
+        "results/viewer",
+        f"results/SAMPLE/{REBUILT}",
+        f"results/takes/SAMPLE/{REBUILT}",
+        f"results/reuse/SAMPLE/{REBUILT}",
+    ):
+        shutil.rmtree(work / sub)
     env = {"CORPUS_SLURM_PARTITION": PARTITION, "CORPUS_SLURM_ACCOUNT": ""}
     old = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
@@ -122,7 +154,7 @@ def slurm_build(cluster, sample_session, tmp_path_factory):
             "--slurm-status-command",
             "squeue",
             "--slurm-init-seconds-before-status-checks",
-            "5",
+            "1",
             timeout=1500,
         )
     finally:
@@ -145,6 +177,8 @@ def test_every_job_ran_through_slurm(slurm_build):
     assert planned, "no job statistics in Snakemake's output"
     # every job but `all` (a target without an action, done by Snakemake itself)
     assert len(submitted) == int(planned.group(1)) - 1, (len(submitted), planned.group(0))
+    rules = {jobid: rule for rule, jobid in JOB_RULE.findall(output)}
+    assert {rules[jobid] for jobid, _ in submitted.values()} == REBUILT_RULES
     records = _jobcomp_records(_jobcomp_log())
     for slurm_id, (_, log) in submitted.items():
         record = records.get(slurm_id)
