@@ -1,8 +1,9 @@
 """The synthetic sample session: raw contract, determinism, and truth consistency.
 
-One session (all three patterns, ``--items sample``) is generated per module; the
-determinism checks regenerate one pattern only (a pattern's files do not depend on which
-other patterns are generated with it).
+The session read is the suite's shared sample session (``sample_session`` in
+tests/conftest.py: seed 2004, all three patterns, ``--items sample``, the default speaker);
+the determinism checks regenerate one pattern only (a pattern's files do not depend on which
+other patterns are generated with it), the other seed with another speaker.
 """
 
 from __future__ import annotations
@@ -40,19 +41,19 @@ from corpus_tools.timecode import (
 )
 
 PATTERN_SIZES = {"full": 137, "half": 78, "forehead": 4}
-SPEAKER = "F99"
+SPEAKER = "SAMPLE"  # generate_session's default, the shared session's speaker
+OTHER_SPEAKER = "F99"
 
 
 @pytest.fixture(scope="module")
-def session(tmp_path_factory):
-    out = tmp_path_factory.mktemp("sample") / "raw"
-    truth = generate_session(out, seed=2004, speaker=SPEAKER)
-    return truth
+def session(sample_session: Path) -> Path:
+    """The shared sample session's directory (read only)."""
+    return sample_session
 
 
 @pytest.fixture(scope="module")
 def info(session):
-    return json.loads((session.out_dir / "truth" / "session.json").read_text())
+    return json.loads((session / "truth" / "session.json").read_text())
 
 
 @pytest.fixture(scope="module")
@@ -102,7 +103,7 @@ def _truth_lab(
 
 
 def test_raw_layout_and_counts(session, info, layout):
-    root = session.out_dir
+    root = session
     inventory = read_inventory(DEFAULT_INVENTORY)
     all_takes = []
     for pattern, size in PATTERN_SIZES.items():
@@ -141,7 +142,7 @@ def test_raw_layout_and_counts(session, info, layout):
 
 
 def test_timecodes_of_takes_and_cuts(session, info):
-    root = session.out_dir
+    root = session
     dv_starts = []
     for pattern in PATTERN_SIZES:
         pres = []
@@ -198,7 +199,7 @@ def test_dv_duration_budget(info):
 
 @pytest.mark.parametrize("pattern", list(PATTERN_SIZES))
 def test_truth_pose_and_markers_reproduce_the_c3d(session, info, layout, pattern):
-    root = session.out_dir
+    root = session
     for t in _takes(info, pattern):
         trial = read_c3d(root / pattern / "mocap" / f"{t['take']}.c3d")
         lab, occluded = _truth_lab(root, pattern, t["take"], layout)
@@ -216,7 +217,7 @@ def test_truth_pose_and_markers_reproduce_the_c3d(session, info, layout, pattern
 
 
 def test_head_and_neck_references_are_rigid_and_face_moves(session, info, layout):
-    root = session.out_dir
+    root = session
     full = layout.for_pattern("full")
     tpl = full.template()
     names = full.names
@@ -251,7 +252,7 @@ def test_head_and_neck_references_are_rigid_and_face_moves(session, info, layout
 
 @pytest.mark.parametrize("pattern", list(PATTERN_SIZES))
 def test_gap_rules(session, info, layout, pattern):
-    root = session.out_dir
+    root = session
     pat = layout.for_pattern(pattern)
     roles = np.array([m.role for m in pat.markers])
     head_refs = roles == "head_ref"
@@ -279,7 +280,7 @@ def test_gap_rules(session, info, layout, pattern):
 
 
 def test_motion_magnitudes(session, info):
-    root = session.out_dir
+    root = session
     for t in _takes(info, "full"):
         pose = pd.read_parquet(root / "truth" / "full" / f"{t['take']}_pose.parquet")
         q = pose[["qw", "qx", "qy", "qz"]].to_numpy()
@@ -304,7 +305,7 @@ def test_motion_magnitudes(session, info):
 
 
 def test_sync_truth_matches_the_tape_model(session, info):
-    root = session.out_dir
+    root = session
     sync = pd.read_csv(root / "truth" / "sync.tsv", sep="\t")
     assert list(sync.columns) == ["pattern", "take", "dat", "offset_s", "drift_ppm"]
     tapes = {tp["tape"]: tp for tp in info["tapes"]}
@@ -372,9 +373,9 @@ def test_dat_and_dv_audio_agree_with_the_offset_and_drift(session, info, pattern
     DAT where ``offset_s + t * (1 + drift)`` puts it, and in the DV audio at its take
     time, within a sample; the DV audio and the DAT agree within the camera mic's
     precision (reverberant, band-limited, noisy)."""
-    root = session.out_dir
+    root = session
     plan, _ = plan_pattern(
-        pattern, session.seed, read_inventory(DEFAULT_INVENTORY), "sample", tmp_path / "s"
+        pattern, info["seed"], read_inventory(DEFAULT_INVENTORY), "sample", tmp_path / "s"
     )
     source = np.asarray(open_source(tmp_path / "s", plan.n_source_samples), np.float64)
     tape = next(tp for tp in info["tapes"] if tp["pattern"] == pattern)
@@ -430,7 +431,7 @@ def test_picture_shows_the_mouth_moving(session, info, layout):
     """The dark mouth area in the DV picture follows the true jaw opening."""
     import imageio_ffmpeg
 
-    root = session.out_dir
+    root = session
     t = _takes(info, "full")[0]
     dv = root / "full" / "dv" / f"{t['take']}.dv"
     cmd = [
@@ -466,12 +467,12 @@ def test_picture_shows_the_mouth_moving(session, info, layout):
 
 
 def test_same_seed_same_bytes_and_other_seed_differs(session, tmp_path):
-    root = session.out_dir
+    root = session
     # Into empty directories, as Snakemake prepares a job's outputs: accepted.
     prepared = tmp_path / "again"
     (prepared / "forehead" / "dv").mkdir(parents=True)
     (prepared / "truth").mkdir()
-    again = generate_session(prepared, seed=2004, patterns="forehead", speaker=SPEAKER)
+    again = generate_session(prepared, seed=2004, patterns="forehead")
     assert again.patterns == ("forehead",) and not (prepared / "full").exists()
     parts = ["forehead", "truth/forehead"]
     digest = _digest(root, parts)
@@ -479,12 +480,23 @@ def test_same_seed_same_bytes_and_other_seed_differs(session, tmp_path):
     assert {"truth/forehead/noises.tsv"} <= digest.keys()
     assert digest == _digest(again.out_dir, parts)
     other = generate_session(
-        tmp_path / "other", seed=7, patterns=("forehead",), speaker=SPEAKER
+        tmp_path / "other", seed=7, patterns=("forehead",), speaker=OTHER_SPEAKER
     )
     a, b = _digest(root, parts), _digest(other.out_dir, parts)
     assert a.keys() == b.keys()
     differ = [k for k in a if a[k] != b[k]]
     assert all(any(k.endswith(ext) for k in differ) for ext in (".dv", ".c3d", ".wav"))
+    # the speaker argument: the C3D subject prefix and the truth's speaker
+    other_info = json.loads((other.out_dir / "truth" / "session.json").read_text())
+    assert other_info["speaker"] == OTHER_SPEAKER
+    for t in _takes(other_info, "forehead"):
+        trial = read_c3d(other.out_dir / "forehead" / "mocap" / f"{t['take']}.c3d")
+        assert trial.subject == OTHER_SPEAKER
+        # the seed, not only the speaker's prefix, changed the C3D: other motion
+        mine = read_c3d(root / "forehead" / "mocap" / f"{t['take']}.c3d").points
+        assert mine.shape != trial.points.shape or not np.array_equal(
+            mine, trial.points, equal_nan=True
+        )
 
 
 def test_refuses_a_non_empty_out_dir_and_bad_arguments(tmp_path, capsys):

@@ -389,18 +389,18 @@ def test_command_reads_a_real_dv_file(session, tmp_path, capsys):
     assert abs(r["drift_ppm"] - truth["drift_ppm"]) <= 3 * r["drift_se_ppm"]
 
 
-def test_sample_session_takes_against_its_truth(tmp_path, capsys):
-    """The generated sample session (one pattern): every take within the bounds.
+def test_sample_session_takes_against_its_truth(sample_session):
+    """The generated sample session (the suite's shared one, its ``full`` pattern):
+    every take within the bounds.
 
     Truth from ``<sample>/truth/sync.tsv``; each take synced alone and then jointly with
     the other takes of its tape.
     """
     import pandas as pd
 
-    out = tmp_path / "sample"
-    assert cli.main(["sample", str(out), "--patterns", "full"]) == 0
-    capsys.readouterr()
+    out = sample_session
     truth = pd.read_csv(out / "truth" / "sync.tsv", sep="\t")
+    truth = truth[truth["pattern"] == "full"]
     takes = pd.read_csv(out / "full" / "takes.tsv", sep="\t")
     from corpus_tools.io.dv import iter_dv_audio
 
