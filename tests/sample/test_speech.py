@@ -117,6 +117,24 @@ def _timing_error(rendered, reference, positions, gain):
     return float(np.dot(e, der) / np.dot(der, der)), float(np.std(e) / np.std(ref))
 
 
+def _filtered(x, h, centre, spans):
+    """``np.convolve(x, h)[centre : centre + x.size]`` in float64, direct, on the sample
+    ranges ``spans`` only (NaN elsewhere): the timing checks read a few windows of it."""
+    x = np.asarray(x, np.float64)
+    pad = h.shape[0] - 1
+    xp = np.concatenate([np.zeros(pad), x, np.zeros(pad)])
+    out = np.full(x.shape[0], np.nan)
+    for a, b in spans:
+        out[a:b] = np.convolve(xp[centre + a : centre + b + pad], h, "valid")
+    return out
+
+
+def _span(positions, half=128):
+    """The samples :func:`_sinc_at` reads around ``positions`` (and 0.01 past them)."""
+    first, last = int(np.floor(positions.min())), int(np.floor(positions.max()))
+    return first - half - 1, last + half + 2
+
+
 @pytest.fixture(scope="module")
 def broadband():
     rng = np.random.default_rng(3)
@@ -138,13 +156,12 @@ def test_dat_clock_is_rendered_exactly(broadband):
     )
     assert dat.shape == (50 * RATE, 2) and dat.dtype == np.float32
     kernels, centre = acoustics._dat_kernels(RATE)
-    ref0 = np.convolve(broadband.astype(float), kernels[0])[
-        centre : centre + broadband.size
-    ]
-    for j0 in (5000, 20 * RATE, 49 * RATE):
-        j = np.arange(j0, j0 + 2000)
-        # DAT sample j lies at timeline time start_s + j / (rate (1 + drift))
-        pos = start_s * RATE + j / (1 + drift_ppm * 1e-6)
+    windows = [np.arange(j0, j0 + 2000) for j0 in (5000, 20 * RATE, 49 * RATE)]
+    # DAT sample j lies at timeline time start_s + j / (rate (1 + drift))
+    positions = [start_s * RATE + j / (1 + drift_ppm * 1e-6) for j in windows]
+    ref0 = _filtered(broadband, kernels[0], centre, [_span(p) for p in positions])
+    for j, pos in zip(windows, positions, strict=True):
+        j0 = j[0]
         shift, rel = _timing_error(dat[j, 0], ref0, pos, acoustics._DAT_GAINS[0])
         assert abs(shift) < 0.01, (j0, shift)
         assert rel < 1e-3
@@ -158,8 +175,8 @@ def test_camera_mic_is_on_the_video_clock(broadband):
     assert cam.shape == broadband.shape
     bp = acoustics._bandpass_kernel(RATE, (150.0, 5000.0))
     c = (bp.shape[0] - 1) // 2
-    ref = np.convolve(broadband.astype(float), bp)[c : c + broadband.size]
     j = np.arange(30 * RATE, 30 * RATE + 2000)
+    ref = _filtered(broadband, bp, c, [_span(j - delay * RATE)])
     shift, rel = _timing_error(cam[j], ref, j - delay * RATE, 0.25)
     assert abs(shift) < 0.01 and rel < 1e-3
 
