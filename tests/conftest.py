@@ -233,6 +233,24 @@ def copy_workflow(dest: Path) -> Path:
     return dest
 
 
+def linked_copy(build: Path, dest: Path) -> Path:
+    """A copy of a built workflow directory to run more jobs in, made in seconds.
+
+    Hard links for the bulk (the jobs write their products atomically: new files, never
+    into a linked one); real copies of what Snakemake or a shell redirect may rewrite in
+    place (``.snakemake``, ``logs``, ``results/benchmarks``).
+    """
+    import shutil
+    import subprocess
+
+    subprocess.run(["cp", "-al", str(build), str(dest)], check=True)
+    for sub in (".snakemake", "logs", "results/benchmarks"):
+        if (build / sub).exists():
+            shutil.rmtree(dest / sub)
+            shutil.copytree(build / sub, dest / sub, symlinks=True)
+    return dest
+
+
 def run_snakemake(workdir: Path, *args: str, timeout: float = 1200):
     """Run snakemake in ``workdir`` with the venv's executables on PATH."""
     import subprocess

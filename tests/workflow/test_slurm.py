@@ -29,7 +29,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from conftest import REPO, copy_workflow, run_snakemake
+from conftest import REPO, copy_workflow, linked_copy, run_snakemake
 
 CLUSTER = REPO / "tools" / "slurm" / "cluster.sh"
 PARTITION = "corpus"
@@ -120,14 +120,7 @@ JOB_RULE = re.compile(r"^(?:local)?rule (\w+):\n(?:    .*\n)*?    jobid: (\d+)$"
 @pytest.fixture(scope="module")
 def slurm_build(cluster, sample_build, tmp_path_factory):
     work = tmp_path_factory.mktemp("slurm") / "wf"
-    # Hard links for the bulk (the jobs write their products atomically: new files,
-    # never into a linked one); real copies of what Snakemake or a shell redirect may
-    # rewrite in place.
-    subprocess.run(["cp", "-al", str(sample_build), str(work)], check=True)
-    for sub in (".snakemake", "logs", "results/benchmarks"):
-        if (sample_build / sub).exists():
-            shutil.rmtree(work / sub)
-            shutil.copytree(sample_build / sub, work / sub, symlinks=True)
+    linked_copy(sample_build, work)
     # up to date first (another module may have edited and restored a file)
     local = run_snakemake(work, "-c2")
     assert local.returncode == 0, local.stderr[-3000:]

@@ -14,14 +14,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import subprocess
 from pathlib import Path
 
 import pytest
 import yaml
 from tapefaults import drop_dv_frames
 
-from conftest import run_snakemake
+from conftest import linked_copy, run_snakemake
 from corpus_tools.timecode import format_timecode, frame_to_seconds, parse_timecode
 
 pytestmark = pytest.mark.slow
@@ -33,14 +32,7 @@ BOUND_S = 1e-4
 @pytest.fixture(scope="module")
 def rebuilt(sample_build: Path, tmp_path_factory) -> dict:
     work = tmp_path_factory.mktemp("tcbreak-build") / "wf"
-    # Hard links for the bulk (the jobs write their products atomically: new files,
-    # never into a linked one); real copies of what Snakemake or a shell redirect may
-    # rewrite in place.
-    subprocess.run(["cp", "-al", str(sample_build), str(work)], check=True)
-    for sub in (".snakemake", "logs", "results/benchmarks"):
-        if (sample_build / sub).exists():
-            shutil.rmtree(work / sub)
-            shutil.copytree(sample_build / sub, work / sub, symlinks=True)
+    linked_copy(sample_build, work)
     spk = yaml.safe_load((work / "config/speakers/SAMPLE.yaml").read_text())
     raw = work / spk["raw"]
     truth_doc = json.loads((raw / "truth" / "session.json").read_text())
