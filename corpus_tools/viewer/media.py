@@ -41,15 +41,24 @@ def encode_preview(dv: Path, wav: Path, out: Path, n_frames: int) -> None:
         )
 
 
+def mp4_sources(utt: Utterance) -> tuple[list[Path], str]:
+    """The release files the utterance's MP4 is made from, and where it comes from:
+    ``([proxy], "proxy")`` or ``([dv, wav], "encoded from DV")``."""
+    if utt.mp4_path is not None:
+        return [utt.mp4_path], "proxy"
+    return [utt.path("video"), utt.path("audio")], "encoded from DV"
+
+
 def write_mp4(utt: Utterance, out: Path) -> str:
     """Write the utterance's MP4 to ``out``: a copy of the release's proxy, or one
     encoded from the DV clip by :func:`encode_preview`. Returns where it came from
-    (``proxy`` or ``encoded from DV``)."""
-    if utt.mp4_path is not None:
-        shutil.copyfile(utt.mp4_path, out)
-        return "proxy"
-    encode_preview(utt.path("video"), utt.path("audio"), out, int(utt.n_video_frames))
-    return "encoded from DV"
+    (:func:`mp4_sources`)."""
+    files, source = mp4_sources(utt)
+    if source == "proxy":
+        shutil.copyfile(files[0], out)
+    else:
+        encode_preview(files[0], files[1], out, int(utt.n_video_frames))
+    return source
 
 
 def mp4_bytes(utt: Utterance) -> tuple[bytes, str]:

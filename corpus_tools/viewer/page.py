@@ -44,7 +44,7 @@ from corpus_tools.errors import CorpusError
 from corpus_tools.reuse import ReuseStore, file_identity, fingerprint
 from corpus_tools.timecode import MOCAP_FRAME_PERIOD_S
 from corpus_tools.viewer import EMBED_MAX_MB
-from corpus_tools.viewer.media import mp4_bytes, write_mp4
+from corpus_tools.viewer.media import mp4_bytes, mp4_sources, write_mp4
 
 BUNDLE = "three-gltf.min.js"
 
@@ -120,24 +120,16 @@ def linked_payload(
     """
     uid = utt.utterance_id
     finals = {"video_mp4": files / f"{uid}.mp4", "media": files / f"{uid}.js"}
-    sources = (
-        [utt.mp4_path]
-        if utt.mp4_path is not None
-        else [utt.path("video"), utt.path("audio")]
-    )
-    key = fingerprint(
-        "viewer",
-        uid,
-        [file_identity(p) for p in [*sources, utt.path("face_glb"), utt.path("markers")]],
-    )
-    source = "proxy" if utt.mp4_path is not None else "encoded from DV"
-    if store is None or not store.fetch(key, finals):
-        source = write_mp4(utt, finals["video_mp4"])
+    sources, source = mp4_sources(utt)
+    inputs = [*sources, utt.path("face_glb"), utt.path("markers")]
+    key = fingerprint("viewer", uid, [file_identity(p) for p in inputs])
+    store = store or ReuseStore(None)
+    if not store.fetch(key, finals):
+        write_mp4(utt, finals["video_mp4"])
         media = _script_json(utterance_media(utt))
         script = f"corpusViewerMedia({_script_json(uid)},{media});\n"
         write_bytes_atomic(finals["media"], script.encode("utf-8"))
-        if store is not None:
-            store.keep(key, finals)
+        store.keep(key, finals)
     base = urllib.parse.quote(files.name)
     name = urllib.parse.quote(uid)
     return {
