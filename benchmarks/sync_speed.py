@@ -9,7 +9,14 @@ for, e.g. ffmpeg), peak RSS (``ru_maxrss`` of the job; the parent stays small), 
 when ``<raw>/truth/sync.tsv`` exists, the errors against the generator's truth at the
 take's start and end and of the drift, also in units of the job's own standard errors.
 With a baseline it also prints how far offset and drift moved between the two, in units
-of the baseline's standard errors.
+of the baseline's standard errors, and whether the two JSONs are the same bytes.
+
+I/O per job: ``rchar`` (bytes the job asked ``read``/``pread`` for, page-cache hits
+included; memory-mapped reads are not in it) and ``read_bytes`` (bytes that came from
+the disk, mapped pages included), from the job's own ``/proc/self/io`` at exit. They
+depend on what the page cache holds, so both sources read the same files in turn.
+Start-up: ``--startup N`` also times ``corpus-tools sync --help`` N times per source
+(the imports a job pays before it reads a byte).
 
 Run from the repository with the virtual environment active, on a quiet machine (the
 load average is printed before and after)::
@@ -54,10 +61,42 @@ def _export(rev: str, dest: Path) -> Path:
     return dest
 
 
+# The job as ``python -m corpus_tools.cli``, which copies its /proc/self/io at exit.
+_WRAP = (
+    "import atexit, os, runpy, shutil\n"
+    "atexit.register(shutil.copyfile, '/proc/self/io', os.environ['SYNC_SPEED_IO'])\n"
+    "runpy.run_module('corpus_tools.cli', run_name='__main__', alter_sys=True)\n"
+)
+
+
+def _proc_io(path: Path) -> dict[str, int]:
+    """``rchar``, ``read_bytes``, ... of a copied ``/proc/<pid>/io``."""
+    rows = (line.split(":") for line in path.read_text().splitlines() if ":" in line)
+    return {k.strip(): int(v) for k, v in rows}
+
+
+def _startup(source: Path, repeat: int, cwd: Path) -> dict[str, list[float]]:
+    """Wall and CPU of ``corpus-tools sync --help``: the job's imports and parser."""
+    env = {**os.environ, "PYTHONPATH": str(source)}
+    cmd = [sys.executable, "-m", "corpus_tools.cli", "sync", "--help"]
+    wall, cpu = [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        # cwd: ``python -m`` puts the working directory first on sys.path
+        proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, cwd=cwd)
+        _, status, use = os.wait4(proc.pid, 0)
+        wall.append(time.perf_counter() - t0)
+        cpu.append(use.ru_utime + use.ru_stime)
+        if os.waitstatus_to_exitcode(status) != 0:
+            raise SystemExit(f"corpus-tools sync --help failed ({source})")
+    return {"wall_s": wall, "cpu_s": cpu}
+
+
 def _run_job(source: Path, dv: Path, dat: Path, take: str, out: Path) -> dict:
     """One ``corpus-tools sync`` process; wall, CPU and peak RSS from ``wait4``."""
-    env = {**os.environ, "PYTHONPATH": str(source)}
-    cmd = [sys.executable, "-m", "corpus_tools.cli", "sync", str(dv), str(dat)]
+    io_path = out / f"{take}.io"
+    env = {**os.environ, "PYTHONPATH": str(source), "SYNC_SPEED_IO": str(io_path)}
+    cmd = [sys.executable, "-c", _WRAP, "sync", str(dv), str(dat)]
     cmd += ["--take", take, "--out", str(out / f"{take}.json")]
     cmd += ["--figure", str(out / f"{take}.png")]
     with tempfile.TemporaryFile() as err:
@@ -72,12 +111,16 @@ def _run_job(source: Path, dv: Path, dat: Path, take: str, out: Path) -> dict:
             err.seek(0)
             msg = err.read().decode(errors="replace")
             raise SystemExit(f"sync of {take} failed ({source}):\n{msg}")
-    res = json.loads((out / f"{take}.json").read_text())
+    text = (out / f"{take}.json").read_text()
+    io = _proc_io(io_path)
     return {
         "wall_s": wall,
         "cpu_s": use.ru_utime + use.ru_stime,
         "peak_rss_mb": use.ru_maxrss / 1024,
-        "result": res,
+        "rchar_mb": io["rchar"] / 1e6,
+        "disk_read_mb": io["read_bytes"] / 1e6,
+        "result": json.loads(text),
+        "text": text,
     }
 
 
@@ -108,7 +151,8 @@ def _line(name: str, take: str, f: dict) -> str:
     """One take's figures for one source."""
     out = (
         f"{name:>10} {take:>10}: wall {_med(f['wall_s']):5.2f} s CPU "
-        f"{_med(f['cpu_s']):5.2f} s peak RSS {f['peak_rss_mb']:5.0f} MB"
+        f"{_med(f['cpu_s']):5.2f} s peak RSS {f['peak_rss_mb']:5.0f} MB read "
+        f"{_med(f['rchar_mb']):6.0f} MB (disk {_med(f['disk_read_mb']):5.0f} MB)"
     )
     if "err_start_ns" in f:
         out += (
@@ -126,9 +170,15 @@ def _moved(take: str, b: dict, n: dict) -> str:
     return (
         f"{take:>10}: wall {_med(b['wall_s']):5.2f} -> {_med(n['wall_s']):5.2f} s, CPU "
         f"{_med(b['cpu_s']):5.2f} -> {_med(n['cpu_s']):5.2f} s, peak RSS "
-        f"{b['peak_rss_mb']:.0f} -> {n['peak_rss_mb']:.0f} MB; offset moved "
-        f"{d_off * 1e9:+.1f} ns ({d_off / b['offset_se_s']:+.2f} se), drift "
-        f"{d_drift:+.6f} ppm ({d_drift / b['drift_se_ppm']:+.2f} se)"
+        f"{b['peak_rss_mb']:.0f} -> {n['peak_rss_mb']:.0f} MB, read "
+        f"{_med(b['rchar_mb']):.0f} -> {_med(n['rchar_mb']):.0f} MB; "
+        + (
+            "JSON identical"
+            if b["text"] == n["text"]
+            else f"JSON differs: offset moved {d_off * 1e9:+.1f} ns "
+            f"({d_off / b['offset_se_s']:+.2f} se), drift "
+            f"{d_drift:+.6f} ppm ({d_drift / b['drift_se_ppm']:+.2f} se)"
+        )
     )
 
 
@@ -140,6 +190,7 @@ def main() -> None:
     p.add_argument("--baseline", help="git revision to compare with (e.g. HEAD)")
     p.add_argument("--repeat", type=int, default=1, help="runs per take and source")
     p.add_argument("--json", help="write all figures here")
+    p.add_argument("--startup", type=int, default=0, help="also time `sync --help` N times")
     args = p.parse_args()
 
     raw = Path(args.raw)
@@ -162,6 +213,18 @@ def main() -> None:
             sources[args.baseline] = _export(args.baseline, tmp / "baseline")
         sources = {k[:12]: v for k, v in sources.items()}
         print(f"load average before: {os.getloadavg()}", flush=True)
+        startup: dict[str, dict[str, list[float]]] = {}
+        for _ in range(args.startup):  # interleaved: both sources see the same load
+            for name, src in sources.items():
+                one = _startup(src, 1, tmp)
+                for k, v in one.items():
+                    startup.setdefault(name, {}).setdefault(k, []).extend(v)
+        for name, f in startup.items():
+            print(
+                f"{name:>12} start-up (sync --help, median of {args.startup}): wall "
+                f"{_med(f['wall_s']):.2f} s, CPU {_med(f['cpu_s']):.2f} s",
+                flush=True,
+            )
         figures: dict[str, dict[str, dict]] = {name: {} for name in sources}
         outs = {name: tmp / f"out-{i}" for i, name in enumerate(sources)}
         for o in outs.values():
@@ -178,6 +241,9 @@ def main() -> None:
                     "wall_s": [x["wall_s"] for x in runs],
                     "cpu_s": [x["cpu_s"] for x in runs],
                     "peak_rss_mb": max(x["peak_rss_mb"] for x in runs),
+                    "rchar_mb": [x["rchar_mb"] for x in runs],
+                    "disk_read_mb": [x["disk_read_mb"] for x in runs],
+                    "text": runs[-1]["text"],
                     "offset_s": res["offset_s"],
                     "drift_ppm": res["drift_ppm"],
                     "offset_se_s": res["offset_se_s"],
@@ -193,12 +259,20 @@ def main() -> None:
             print(f"\nworktree against {args.baseline} (medians):")
             for take, b in base.items():
                 print(_moved(take, b, new[take]))
-            tot = {
-                k: sum(_med(f["wall_s"]) for f in v.values()) for k, v in figures.items()
-            }
-            print("summed wall: " + ", ".join(f"{k} {v:.1f} s" for k, v in tot.items()))
+            for key, unit in (("wall_s", "s"), ("cpu_s", "s"), ("rchar_mb", "MB")):
+                tot = {k: sum(_med(f[key]) for f in v.values()) for k, v in figures.items()}
+                ratio = tot["worktree"] / tot[args.baseline[:12]]
+                print(
+                    f"summed {key.split('_')[0]}: "
+                    + ", ".join(f"{k} {v:.1f} {unit}" for k, v in tot.items())
+                    + f" (worktree / baseline {ratio:.3f})"
+                )
         if args.json:
-            Path(args.json).write_text(json.dumps(figures, indent=2) + "\n")
+            for per_take in figures.values():
+                for fig in per_take.values():
+                    fig.pop("text")
+            out = {"takes": figures, "startup": startup, "load": os.getloadavg()}
+            Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

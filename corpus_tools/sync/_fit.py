@@ -12,8 +12,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy import stats
 
+from corpus_tools.sync._design import t_over_z, theil_sen
 from corpus_tools.sync._gcc import _WindowLag
 from corpus_tools.sync._params import SyncParams, SyncResult, _Model, _refuse
 
@@ -38,7 +38,7 @@ def _small_sample_factor(dof: int) -> float:
     22 and tends to 1.
     """
     q = 0.99865
-    return float(stats.t.ppf(q, max(dof, 1)) / stats.norm.ppf(q))
+    return t_over_z(q, max(dof, 1))
 
 
 def _robust_fit(
@@ -49,7 +49,7 @@ def _robust_fit(
     ``overlap`` (window length over effective hop, >= 1) inflates the covariance: the
     errors of overlapping windows are correlated, so they count as fewer windows.
     The Theil-Sen line (the median of pairwise slopes; Theil 1950, Sen 1968, through
-    ``scipy.stats.theilslopes``) tolerates up to 29 % of wild windows; the least squares
+    ``_design.theil_sen``) tolerates up to 29 % of wild windows; the least squares
     on its inliers then gives the efficient estimate and a covariance.
     """
     t = np.array([w.t_s for w in wl])
@@ -61,7 +61,7 @@ def _robust_fit(
         return None
     tc, yc = t[conf], y[conf]
     if n_conf >= 3:
-        slope, icpt, _, _ = stats.theilslopes(yc, tc)
+        slope, icpt = theil_sen(yc, tc)
     elif start is not None:
         slope, icpt = start.drift, start.offset
     else:

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 import soxr
 from scipy import fft as sfft
-from scipy import signal
 
 from corpus_tools.sync._audio import AudioSource, _mono
+from corpus_tools.sync._design import tukey
 from corpus_tools.sync._params import SyncParams, _Model
 from corpus_tools.sync._stream import _Video
 
@@ -197,7 +197,7 @@ def _measure_windows(
     """
     n_win = round(params.window_s * rate_hz)
     d = video.factor
-    taper = signal.windows.tukey(n_win // d, 0.1)
+    taper = tukey(n_win // d, 0.1)
     guard = 0.01
     ratio = 1.0 + model.drift
     excl = max(1, round(1e-3 * rate_hz))

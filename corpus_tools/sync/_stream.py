@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 import soxr
 from scipy import fft as sfft
-from scipy import signal
 
 from corpus_tools.sync._audio import AudioSource, _mono
+from corpus_tools.sync._design import firwin
 from corpus_tools.sync._params import _SUBWINDOWS, BLOCK_FRAMES, SyncParams
 
 
@@ -135,13 +135,11 @@ class _Envelope:
             else None
         )
         taps = int(4 * rm / lo) | 1
-        bp = signal.firwin(taps, [lo, min(hi, 0.45 * rm)], fs=rm, pass_zero=False)
+        bp = firwin(taps, [lo, min(hi, 0.45 * rm)], fs=rm, pass_zero=False)
         q = rm // params.coarse_rate_hz
-        lp = signal.firwin(
-            8 * q + 1, params.coarse_cutoff_hz, fs=rm, window=("kaiser", 8.0)
-        )
+        lp = firwin(8 * q + 1, params.coarse_cutoff_hz, fs=rm, window=("kaiser", 8.0))
         rc = params.coarse_rate_hz
-        hp = signal.firwin(int(2 * rc) | 1, 3.0, fs=rc, pass_zero=False)
+        hp = firwin(int(2 * rc) | 1, 3.0, fs=rc, pass_zero=False)
         self.band = _StreamFIR(bp)
         self.low = _StreamFIR(lp, q)
         self.high = _StreamFIR(hp)
