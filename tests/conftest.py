@@ -251,15 +251,20 @@ def linked_copy(build: Path, dest: Path) -> Path:
     return dest
 
 
-def run_snakemake(workdir: Path, *args: str, timeout: float = 1200):
-    """Run snakemake in ``workdir`` with the venv's executables on PATH."""
+def run_snakemake(
+    workdir: Path, *args: str, timeout: float = 1200, executor_plugins: bool = False
+):
+    """Run snakemake in ``workdir`` with the venv's executables on PATH: without the
+    executor plugins unless ``executor_plugins`` (tests/snakemake_local.py)."""
     import subprocess
     import sys
+
+    from snakemake_local import snakemake_argv
 
     bindir = str(Path(sys.executable).parent)
     env = {**os.environ, "PATH": bindir + os.pathsep + os.environ.get("PATH", "")}
     return subprocess.run(
-        [str(Path(bindir) / "snakemake"), *args],
+        snakemake_argv(*args, executor_plugins=executor_plugins),
         cwd=workdir,
         env=env,
         capture_output=True,

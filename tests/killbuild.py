@@ -23,6 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from snakemake_local import snakemake_argv
+
 from corpus_tools.atomic import is_temp_name
 
 SEED = 13
@@ -39,7 +41,7 @@ def temp_files(root: Path) -> list[Path]:
 def _snakemake(*args: str, cwd: Path, **kwargs: Any):
     bindir = str(Path(sys.executable).parent)
     env = {**os.environ, "PATH": bindir + os.pathsep + os.environ.get("PATH", "")}
-    return [str(Path(bindir) / "snakemake"), *args], {"cwd": cwd, "env": env, **kwargs}
+    return snakemake_argv(*args), {"cwd": cwd, "env": env, **kwargs}
 
 
 def _wait_and_kill(proc: subprocess.Popen, deadline_s: float, until=None) -> bool:

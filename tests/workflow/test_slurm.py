@@ -149,6 +149,7 @@ def slurm_build(cluster, sample_build, tmp_path_factory):
             "--slurm-init-seconds-before-status-checks",
             "1",
             timeout=1500,
+            executor_plugins=True,
         )
     finally:
         for key, value in old.items():
