@@ -205,8 +205,8 @@ def k_by_k_rank(displacements_mm: np.ndarray, max_error_mm: float) -> int:
     f, v, _ = displacements_mm.shape
     x = displacements_mm.reshape(f, -1)
     xc = x - x.mean(axis=0)
-    u, s, vt = gltf._leading_svd(xc, 512)
-    first = gltf._rms_first(xc, u, s, vt, max_error_mm)
+    u, s, vt, removed = gltf._leading_svd(xc, 512)
+    first = gltf._rms_first(xc, u, s, vt, removed, max_error_mm)
     residual = xc.copy()
     for i in range(s.size):
         residual -= np.outer(u[:, i] * s[i], vt[i])

@@ -121,8 +121,8 @@ def pca_morph_clip(
     x = d.reshape(n_frames, -1)
     mean = x.mean(axis=0)
     xc = x - mean
-    u, s, vt = _leading_svd(xc, max_components)
-    k = _choose_rank(xc, u, s, vt, max_error_mm)
+    u, s, vt, removed = _leading_svd(xc, max_components)
+    k = _choose_rank(xc, u, s, vt, removed, max_error_mm)
     a = u[:, :k] * s[:k]  # (F, K) weights in mm units
     lo = np.minimum(a.min(axis=0), 0.0)
     hi = np.maximum(a.max(axis=0), 0.0)
@@ -154,7 +154,12 @@ def _euclidean_mm(diff: np.ndarray, *, overwrite: bool = False) -> np.ndarray:
 
 
 def _choose_rank(
-    xc: np.ndarray, u: np.ndarray, s: np.ndarray, vt: np.ndarray, max_error_mm: float
+    xc: np.ndarray,
+    u: np.ndarray,
+    s: np.ndarray,
+    vt: np.ndarray,
+    removed: np.ndarray,
+    max_error_mm: float,
 ) -> int:
     """The smallest K whose rank-K residual has a maximum error <= ``max_error_mm``.
 
@@ -167,45 +172,63 @@ def _choose_rank(
     ----------
     xc
         Shape (F, 3V): the centred displacements, mm.
-    u, s, vt
-        The leading singular triplets of ``xc`` (:func:`_leading_svd`): (F, C), (C,),
-        (C, 3V).
+    u, s, vt, removed
+        The leading singular triplets of ``xc`` and the energy each removes
+        (:func:`_leading_svd`): (F, C), (C,), (C, 3V), (C,).
     """
-    first = _rms_first(xc, u, s, vt, max_error_mm)
+    first = _rms_first(xc, u, s, vt, removed, max_error_mm)
     if first == s.size:
         return first
     return _first_within(xc, u, s, vt, max_error_mm, first)
 
 
+_RMS_BLOCK = 64
+
+
 def _rms_first(
-    xc: np.ndarray, u: np.ndarray, s: np.ndarray, vt: np.ndarray, max_error_mm: float
+    xc: np.ndarray,
+    u: np.ndarray,
+    s: np.ndarray,
+    vt: np.ndarray,
+    removed: np.ndarray,
+    max_error_mm: float,
 ) -> int:
     """How many K (from K = 1) an RMS lower bound refuses, the cap if all.
 
     The maximum over (frame, vertex) of the Euclidean error is at least its RMS, and
     the residual's energy ``‖xc - A_K V_K‖²`` follows from ``‖xc‖²``,
-    ``diag(Aᵀ xc Vᵀ)`` and the Gram matrices of A = U·S and V, all computed once
-    ((K × K) work, no pass over the data per K). A K is refused only if that RMS, less
-    a worst-case bound on the rounding of the sum, still exceeds the bound by a
-    relative 1e-6, so every K refused here a K-by-K search refuses too.
+    ``removed = diag(Aᵀ xc Vᵀ)`` and the Gram matrices of A = U·S and V: (K × K) work,
+    no pass over the data per K. The energies of K <= L need only the leading L
+    components, so they are formed for L = 64, 128, … until a K is let through. A K is
+    refused only if that RMS, less a worst-case bound on the rounding of the sum, still
+    exceeds the bound by a relative 1e-6, so every K refused here a K-by-K search
+    refuses too.
     """
     n_frames, width = xc.shape
     n_vertices = width // 3
     cap = s.size
     a = u * s  # (F, C)
-    # energy of the rank-K residual, for K = 1..C: ‖xc‖² - 2 Σ_i<K d_i + Σ_i,j<K H_ij
-    d = np.einsum("fc,fc->c", a, xc @ vt.T)
-    h = (a.T @ a) * (vt @ vt.T)
-    lower = np.tril(h, -1)
-    grow = np.diag(h) + 2.0 * lower.sum(axis=1)  # what row/column K adds to Σ H
     total = float(np.einsum("ij,ij->", xc, xc))
-    energy = total - 2.0 * np.cumsum(d) + np.cumsum(grow)
-    # the sum cancels: its rounding error is below n·eps·‖xc‖² (n = entries summed),
+    # the sum cancels: its rounding error is below n·eps·‖xc‖² (n = entries summed;
+    # each term of removed and of the Gram matrices is a dot product over F or 3V),
     # which matters only for residuals at rounding level (an exactly low-rank clip)
     slack = 8.0 * xc.size * np.finfo(np.float64).eps * total
-    rms_low = np.sqrt(np.maximum(energy - slack, 0.0) / max(n_frames * n_vertices, 1))
-    refused = rms_low > max_error_mm * (1.0 + 1e-6)
-    return int(np.argmin(refused)) if not refused.all() else cap
+    limit = max_error_mm * (1.0 + 1e-6)
+    size = min(cap, _RMS_BLOCK)
+    while True:
+        # energy of the rank-K residual, K = 1..size: ‖xc‖² - 2 Σ_i<K d_i + Σ_i,j<K H_ij
+        al, vl = a[:, :size], vt[:size]
+        h = (al.T @ al) * (vl @ vl.T)
+        lower = np.tril(h, -1)
+        grow = np.diag(h) + 2.0 * lower.sum(axis=1)  # what row/column K adds to Σ H
+        energy = total - 2.0 * np.cumsum(removed[:size]) + np.cumsum(grow)
+        rms_low = np.sqrt(np.maximum(energy - slack, 0.0) / max(n_frames * n_vertices, 1))
+        refused = rms_low > limit
+        if not refused.all():
+            return int(np.argmin(refused))
+        if size == cap:
+            return cap
+        size = min(cap, 2 * size)
 
 
 def _first_within(
@@ -216,7 +239,7 @@ def _first_within(
     max_error_mm: float,
     first: int,
 ) -> int:
-    """The smallest K >= ``first`` whose residual passes the exact maximum test.
+    """The smallest K > ``first`` whose residual passes the exact maximum test.
 
     The test is the one a K-by-K search makes: the residual formed by subtracting
     ``outer(u_i·s_i, vt_i)`` for i < K one after the other (float64), its Euclidean
@@ -225,8 +248,8 @@ def _first_within(
     computed for a few entries alone, bit for bit. Two things make the search cheap:
 
     - witnesses: entries that failed at an earlier checked K are carried along exactly
-      (O(witnesses) per K); a K is refused as soon as one of them still exceeds the
-      bound, which is the K-by-K search's own verdict for that K.
+      (O(witnesses) per K, :func:`_witnesses_pass`); a K is refused when one of them
+      still exceeds the bound, which is the K-by-K search's own verdict for that K.
     - a full check only where no witness refuses: the residual is brought up to K by
       one BLAS product of the components since the last check, not bit for bit the
       sequential sum, but both differ from the exact residual by at most
@@ -236,7 +259,8 @@ def _first_within(
       few inside it by their exact sequential value. Violators become witnesses.
 
     So the K returned is the K-by-K search's, with a handful of full passes instead
-    of one per K.
+    of one per K. Which violators become witnesses (the largest errors) only decides
+    how soon a K is refused, never the K returned.
     """
     n_frames, width = xc.shape
     n_vertices = width // 3
@@ -249,20 +273,21 @@ def _first_within(
     )
     wf = np.empty(0, dtype=np.intp)  # witness frames
     wc = np.empty((0, 3), dtype=np.intp)  # witness columns (x, y, z of a vertex)
-    wr = np.empty((0, 3))  # their sequential residual at the current rank
+    wr = np.empty((0, 3))  # their sequential residual at rank ``at``
+    at = 0
     residual = xc.copy()  # the product-updated residual, at rank ``done``
     done = 0
-    for i in range(cap):
-        wr -= a[wf, i][:, None] * vt[i, wc]
-        if i < first:
-            continue
-        k = i + 1
-        if wf.size and (_euclidean_rows(wr) > bound).any():
-            continue
+    k = first + 1
+    while k <= cap:
+        if wf.size:
+            k, wr = _witnesses_pass(a, vt, wf, wc, wr, at, k, bound)
+            at = k
+            if k > cap:
+                break
         residual -= a[:, done:k] @ vt[done:k]
         done = k
         err = _euclidean_mm(residual.reshape(n_frames, n_vertices, 3))
-        margin = 4.0 * (k + 2) * eps * float(scale[i]) + 8.0 * eps * bound
+        margin = 4.0 * (k + 2) * eps * float(scale[k - 1]) + 8.0 * eps * bound
         near_f, near_v = np.nonzero(np.abs(err - bound) <= margin)
         if near_f.size:
             exact = _euclidean_rows(_sequential(xc, a, vt, near_f, near_v, k))
@@ -271,15 +296,56 @@ def _first_within(
         if not over.any():
             return k
         of, ov = np.nonzero(over)
-        top = np.argsort(err[of, ov], kind="stable")[::-1][:_NEW_WITNESSES]
-        of, ov = of[top], ov[top]
+        if of.size > _NEW_WITNESSES:
+            top = np.argpartition(err[of, ov], -_NEW_WITNESSES)[-_NEW_WITNESSES:]
+            of, ov = of[top], ov[top]
         wf = np.concatenate([wf, of])
         wc = np.concatenate([wc, 3 * ov[:, None] + np.arange(3)])
         wr = np.concatenate([wr, _sequential(xc, a, vt, of, ov, k)])
+        at = k
+        k += 1
     return cap
 
 
 _NEW_WITNESSES = 256
+_WITNESS_BLOCK = 32
+
+
+def _witnesses_pass(
+    a: np.ndarray,
+    vt: np.ndarray,
+    wf: np.ndarray,
+    wc: np.ndarray,
+    wr: np.ndarray,
+    at: int,
+    k: int,
+    bound: float,
+) -> tuple[int, np.ndarray]:
+    """The smallest rank K >= ``k`` at which no witness exceeds ``bound``, and the
+    witnesses' sequential residual at that rank.
+
+    ``wr`` is their residual at rank ``at`` (< ``k``). The residuals at the following
+    ranks are the running differences ``wr - p_at - p_at+1 - …`` (each product
+    ``p_i = a[wf, i]·vt[i, wc]`` and each difference rounded once, in that order:
+    ``np.subtract.accumulate``), formed a block of ranks at a time. Returns
+    (cap + 1, residual at the cap) when every rank up to the cap is refused.
+    """
+    cap = vt.shape[0]
+    start = at
+    while start < cap:
+        stop = min(cap, max(start + _WITNESS_BLOCK, k))
+        steps = a[wf, start:stop].T[:, :, None] * vt[start:stop][:, wc]  # (n, w, 3)
+        run = np.subtract.accumulate(np.concatenate([wr[None], steps]), axis=0)
+        ranks = np.arange(start + 1, stop + 1)
+        sq = run[1:] * run[1:]
+        err = sq[..., 0] + sq[..., 1]
+        err += sq[..., 2]
+        np.sqrt(err, out=err)
+        ok = np.flatnonzero((ranks >= k) & ~(err > bound).any(axis=1))
+        if ok.size:
+            return int(ranks[ok[0]]), run[ok[0] + 1]
+        wr, start = run[-1], stop
+    return cap + 1, wr
 
 
 def _sequential(
@@ -297,9 +363,18 @@ def _sequential(
     """
     cols = 3 * vertices[:, None] + np.arange(3)
     r = xc[frames[:, None], cols]
-    for i in range(k):
-        r -= a[frames, i][:, None] * vt[i, cols]
+    if k == 0:
+        return r
+    chunk = max(1, _SEQUENTIAL_ENTRIES // k)  # entries at a time: bounded memory
+    for lo in range(0, frames.size, chunk):
+        f, c = frames[lo : lo + chunk], cols[lo : lo + chunk]
+        steps = a[f, :k].T[:, :, None] * vt[:k][:, c]  # (k, n, 3)
+        run = np.subtract.accumulate(np.concatenate([r[None, lo : lo + chunk], steps]))
+        r[lo : lo + chunk] = run[-1]
     return r
+
+
+_SEQUENTIAL_ENTRIES = 1 << 16
 
 
 def _euclidean_rows(r: np.ndarray) -> np.ndarray:
@@ -310,13 +385,20 @@ def _euclidean_rows(r: np.ndarray) -> np.ndarray:
     return np.sqrt(out, out=out)
 
 
-def _leading_svd(xc: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _leading_svd(
+    xc: np.ndarray, k: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The ``k`` leading singular triplets of ``xc`` (n, m), largest first.
 
     Through the eigenvectors of the smaller Gram matrix (n × n or m × m), which costs a
     fraction of a full SVD for the few components kept; the squared conditioning does
     not matter here because only components well above the noise are kept, and the
     reconstruction error is measured afterwards on the stored data anyway.
+
+    Returns ``u`` (n, k), ``s`` (k,), ``vt`` (k, m) and ``removed`` (k,):
+    ``removed[c] = Σ_f a_fc (xc vtᵀ)_fc`` with ``a = u·s``, the energy each component
+    takes out of ``xc`` (what :func:`_rms_first` needs), from the product that made
+    ``vt`` or ``u`` (no second pass over ``xc``).
     """
     n, m = xc.shape
     k = min(k, n, m)
@@ -332,14 +414,23 @@ def _leading_svd(xc: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.nda
     safe = np.where(s > 0, s, 1.0)
     if small_side:
         u = evecs
-        vt = (xc.T @ u / safe).T
+        xtu = xc.T @ u  # (m, k): column c is xcᵀ u_c
+        vt = (xtu / safe).T
     else:
         vt = evecs.T
-        u = xc @ evecs / safe
+        xv = xc @ evecs  # (n, k): column c is xc v_c
+        u = xv / safe
     # deterministic signs: the largest entry of each right vector is positive
     flip = np.sign(vt[np.arange(k), np.argmax(np.abs(vt), axis=1)])
     flip[flip == 0] = 1.0
-    return u * flip, s, vt * flip[:, None]
+    u, vt = u * flip, vt * flip[:, None]
+    # removed[c] = a_cᵀ xc v_c: as (s_c·flip_c)·((xcᵀ u_c)ᵀ v_c) or a_cᵀ (xc v_c·flip_c),
+    # the same sum of products in another order (flip_c = ±1 is exact)
+    if small_side:
+        removed = s * flip * np.einsum("jc,jc->c", xtu, vt.T)
+    else:
+        removed = np.einsum("fc,fc->c", u * s, xv * flip)
+    return u, s, vt, removed
 
 
 def glb_bytes(
@@ -388,7 +479,15 @@ def glb_bytes(
     views: list[dict] = []
     accessors: list[dict] = []
 
-    def add(data: np.ndarray, *, kind: str, ctype: int, target: int | None, minmax: bool):
+    def add(
+        data: np.ndarray,
+        *,
+        kind: str,
+        ctype: int,
+        target: int | None,
+        minmax: bool,
+        bounds: tuple[list[float], list[float]] | None = None,
+    ):
         while len(blob) % 4:
             blob.append(0)
         raw = data.tobytes()
@@ -403,10 +502,10 @@ def glb_bytes(
             "count": int(data.shape[0]),
             "type": kind,
         }
-        if minmax:
-            flat = data.reshape(data.shape[0], -1)
-            acc["min"] = [float(v) for v in flat.min(axis=0)]
-            acc["max"] = [float(v) for v in flat.max(axis=0)]
+        if bounds is not None:
+            acc["min"], acc["max"] = bounds
+        elif minmax:
+            acc["min"], acc["max"] = _column_bounds(data)
         accessors.append(acc)
         return len(accessors) - 1
 
@@ -420,15 +519,10 @@ def glb_bytes(
         idx, kind="SCALAR", ctype=idx_type, target=_ELEMENT_ARRAY_BUFFER, minmax=False
     )
     i_pos = add(rest, kind="VEC3", ctype=_FLOAT, target=_ARRAY_BUFFER, minmax=True)
+    targets = np.ascontiguousarray(clip.targets_m, dtype="<f4")
     i_targets = [
-        add(
-            np.ascontiguousarray(t, dtype="<f4"),
-            kind="VEC3",
-            ctype=_FLOAT,
-            target=_ARRAY_BUFFER,
-            minmax=True,
-        )
-        for t in clip.targets_m
+        add(t, kind="VEC3", ctype=_FLOAT, target=_ARRAY_BUFFER, minmax=True, bounds=b)
+        for t, b in zip(targets, _target_bounds(targets), strict=True)
     ]
     i_time = add(key_times, kind="SCALAR", ctype=_FLOAT, target=None, minmax=True)
     i_w = add(
@@ -495,6 +589,29 @@ def glb_bytes(
     out += struct.pack("<I4s", len(js), b"JSON") + js
     out += struct.pack("<I4s", len(blob), b"BIN\x00") + bytes(blob)
     return bytes(out)
+
+
+def _column_bounds(data: np.ndarray) -> tuple[list[float], list[float]]:
+    """An accessor's ``min`` and ``max``: per component, over its elements."""
+    flat = data.reshape(data.shape[0], -1)
+    return flat.min(axis=0).tolist(), flat.max(axis=0).tolist()
+
+
+def _target_bounds(targets: np.ndarray) -> list[tuple[list[float], list[float]]]:
+    """:func:`_column_bounds` of every morph target (T, V, 3), in one pass.
+
+    The minimum of finite numbers is one value whatever the order they are compared
+    in, except a zero, which may come out as +0 or -0 depending on that order; a
+    target with a zero bound is therefore done on its own, as :func:`_column_bounds`
+    does it, so the JSON is the same to the sign of zero.
+    """
+    by_axis = np.ascontiguousarray(targets.transpose(0, 2, 1))  # (T, 3, V): fast rows
+    lo, hi = by_axis.min(axis=2), by_axis.max(axis=2)
+    zero = ((lo == 0) | (hi == 0)).any(axis=1)
+    out = list(zip(lo.tolist(), hi.tolist(), strict=True))
+    for i in np.flatnonzero(zero):
+        out[i] = _column_bounds(targets[i])
+    return out
 
 
 def write_glb(path: str | Path, data: bytes) -> None:

@@ -197,7 +197,7 @@ def brute_force_rank(d, max_error_mm, cap):
     the residual formed for every K, so the chosen K must agree exactly."""
     x = d.reshape(d.shape[0], -1)
     xc = x - x.mean(axis=0)
-    u, s, vt = gltf._leading_svd(xc, cap)
+    u, s, vt, _ = gltf._leading_svd(xc, cap)
     residual = xc.copy()
     errs = []
     for k in range(cap):
@@ -313,3 +313,75 @@ def test_noise_above_the_bound_reaches_the_cap_with_optimal_error():
     # the stored float32 targets/weights add well under a micrometre
     assert clip.rms_mm == pytest.approx(best_rms, abs=1e-6)
     assert clip.max_mm == pytest.approx(best.max(), abs=1e-5)
+
+
+def test_sequential_residual_is_the_rank_one_updates_bit_for_bit():
+    """The residual at chosen entries, formed in blocks of entries by a running
+    difference, is the K-by-K search's ``r -= a_i·vt_i`` loop to the last bit."""
+    rng = np.random.default_rng(31)
+    n_frames, n_vertices, k = 60, 400, 50
+    xc = rng.normal(0.0, 3.0, (n_frames, 3 * n_vertices))
+    a = np.asfortranarray(rng.normal(0.0, 2.0, (n_frames, k)))
+    vt = rng.normal(0.0, 0.1, (k, 3 * n_vertices))
+    frames = rng.integers(0, n_frames, 3000)
+    vertices = rng.integers(0, n_vertices, 3000)
+    cols = 3 * vertices[:, None] + np.arange(3)
+    for rank in (0, 1, 17, k):
+        expected = xc[frames[:, None], cols]
+        for i in range(rank):
+            expected -= a[frames, i][:, None] * vt[i, cols]
+        got = gltf._sequential(xc, a, vt, frames, vertices, rank)
+        assert np.array_equal(got, expected), rank
+    assert gltf._SEQUENTIAL_ENTRIES // k < 3000  # more than one block of entries
+
+
+def test_witnesses_pass_at_the_first_rank_none_of_them_exceeds():
+    """Against the per-rank loop: the first rank >= k where every witness is within
+    the bound, its residual bit for bit, and cap + 1 when none is."""
+    rng = np.random.default_rng(32)
+    n_frames, n_vertices, cap = 40, 50, 120
+    a = rng.normal(0.0, 1.0, (n_frames, cap)) / np.arange(1, cap + 1)
+    vt = rng.normal(0.0, 1.0, (cap, 3 * n_vertices))
+    xc = a @ vt
+    wf = rng.integers(0, n_frames, 30)
+    wc = 3 * rng.integers(0, n_vertices, 30)[:, None] + np.arange(3)
+    at = 5
+    wr0 = xc[wf[:, None], wc]
+    for i in range(at):
+        wr0 -= a[wf, i][:, None] * vt[i, wc]
+    residuals, r = {}, wr0.copy()
+    for i in range(at, cap):
+        r -= a[wf, i][:, None] * vt[i, wc]
+        residuals[i + 1] = (r.copy(), np.sqrt((r**2).sum(axis=1)).max())
+    for bound in (np.inf, 0.5, 0.2, 0.05, 0.0):
+        for k in (at + 1, at + 40):
+            within = [rk for rk in range(k, cap + 1) if residuals[rk][1] <= bound]
+            rank, wr = gltf._witnesses_pass(a, vt, wf, wc, wr0.copy(), at, k, bound)
+            if within:
+                assert rank == within[0], (bound, k)
+                assert np.array_equal(wr, residuals[rank][0])
+            else:
+                assert rank == cap + 1
+                assert np.array_equal(wr, residuals[cap][0])
+
+
+def test_target_bounds_equal_each_targets_own_to_the_sign_of_zero():
+    """The accessors' min/max of all targets at once: the values of a per-column
+    search, and where a bound is zero, the zero (+0 or -0) of one target's own
+    ``min(axis=0)``/``max(axis=0)``, as the writer did target by target."""
+    rng = np.random.default_rng(33)
+    targets = rng.normal(0.0, 1e-3, (40, 25, 3)).astype(np.float32)
+    targets[3] = np.abs(targets[3])
+    targets[3, ::2, 1] = 0.0
+    targets[3, 1::2, 1] = -0.0  # min of column 1 is a zero of either sign
+    targets[7] = -np.abs(targets[7])
+    targets[7, :5, 2] = -0.0
+    targets[7, 5:10, 2] = 0.0
+    targets[9] = 0.0
+    got = gltf._target_bounds(targets)
+    for t, (lo, hi) in zip(targets, got, strict=True):
+        cols = [[float(v) for v in t[:, c]] for c in range(3)]
+        assert lo == [min(c) for c in cols] and hi == [max(c) for c in cols]
+        own_lo, own_hi = t.min(axis=0), t.max(axis=0)
+        assert np.signbit(lo).tolist() == np.signbit(own_lo).tolist()
+        assert np.signbit(hi).tolist() == np.signbit(own_hi).tolist()
