@@ -249,7 +249,7 @@ def time_job(
     )
     rss = [ln for ln in done.stderr.splitlines() if ln.startswith("child peak RSS")]
     if rss and jobs > 1:
-        rss[-1] += " (the main process; each worker holds about one utterance more)"
+        rss[-1] += " (the main process only; each worker holds about one utterance)"
     code = [ln[11:] for ln in done.stderr.splitlines() if ln.startswith("child code")]
     label = f", code in {code[0] if code else '?'}"
     print(

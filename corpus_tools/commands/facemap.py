@@ -11,8 +11,8 @@ Map the utterances of one take and write ``face/<item>.parquet`` + ``face/<item>
         --face-dir data/F01/full/face --summary records/t01.facemap.json \\
         data/F01/full/markers/a01.parquet data/F01/full/markers/a02.parquet
 
-The same with two worker processes (same outputs, byte for byte; about half the wall
-time when two cores are free, the same CPU time)::
+The same in two processes, this one and a spawned worker (same outputs, byte for
+byte; about half the wall time when two cores are free, the same CPU time)::
 
     corpus-tools facemap … --jobs 2 data/F01/full/markers/*.parquet
 
@@ -33,8 +33,9 @@ import json
 import multiprocessing
 import os
 import sys
+from collections import deque
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -131,8 +132,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         "--jobs",
         type=int,
         default=1,
-        help="utterances mapped in parallel by this many worker processes (default 1; "
-        "outputs are the same for any value)",
+        help="utterances mapped in parallel by this many processes: this one and N-1 "
+        "spawned workers (default 1; outputs are the same for any value)",
     )
     parser.set_defaults(func=run)
     return parser
@@ -329,23 +330,48 @@ class _Job:
 
 
 def _map_all(job: _Job, paths: list[Path], n_jobs: int) -> Iterator[FaceSummary]:
-    """The summaries in the order of ``paths``, mapped here or by ``n_jobs`` workers.
+    """The summaries in the order of ``paths``, mapped by ``n_jobs`` processes: this
+    one and ``n_jobs - 1`` spawned workers.
 
-    Workers are spawned (not forked: pyarrow's and BLAS's threads do not survive a
-    fork safely) and get the job once; each holds one utterance at a time, so the
-    job's memory is about ``n_jobs`` times that of one utterance.
+    This process maps utterances too, so a job starts one worker fewer (each imports
+    numpy, scipy and pyarrow anew). Workers are spawned (not forked: pyarrow's and
+    BLAS's threads do not survive a fork safely), get the job once, and are kept one
+    utterance ahead (one running, one queued) so that they do not wait while this
+    process maps one. Utterances are handed out in order, to a worker when one has
+    room, else mapped here; a summary is yielded once it and all before it are done.
+    Each process holds about one utterance at a time.
     """
     n_jobs = min(n_jobs, len(paths))
     if n_jobs <= 1:
         for path in paths:
             yield job.map_one(path)
         return
+    n_workers = n_jobs - 1
     context = multiprocessing.get_context("spawn")
     pool = ProcessPoolExecutor(
-        n_jobs, mp_context=context, initializer=_init_worker, initargs=(job,)
+        n_workers, mp_context=context, initializer=_init_worker, initargs=(job,)
     )
+    pending = deque(range(len(paths)))  # not handed out yet
+    futures: dict[int, Future[FaceSummary]] = {}
+    done: dict[int, FaceSummary] = {}
     try:
-        yield from pool.map(_worker_map_one, paths)
+        for i in range(len(paths)):
+            while i not in done:
+                busy = sum(not f.done() for f in futures.values())
+                while pending and busy < 2 * n_workers:
+                    j = pending.popleft()
+                    futures[j] = pool.submit(_worker_map_one, paths[j])
+                    busy += 1
+                for j in [j for j, f in futures.items() if f.done()]:
+                    done[j] = futures.pop(j).result()
+                if i in done:
+                    break
+                if pending:
+                    j = pending.popleft()
+                    done[j] = job.map_one(paths[j])
+                else:
+                    done[i] = futures.pop(i).result()
+            yield done.pop(i)
     finally:
         # on a failure, stop at once: utterances not started are not mapped
         pool.shutdown(wait=True, cancel_futures=True)

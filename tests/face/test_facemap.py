@@ -807,18 +807,19 @@ def test_cli_with_a_user_mesh_and_placement(tmp_path, layout):
 
 
 def test_cli_worker_pool_writes_the_same_bytes(tmp_path, layout):
-    """``--jobs 2`` maps the utterances in two spawned workers: same files, same
-    summary (in the order of the inputs) as one process."""
+    """``--jobs 2`` and ``3`` map the utterances in this process and one or two
+    spawned workers: same files, same summary (in the order of the inputs) as one
+    process."""
     names = layout.for_pattern("full").names
     marker_dir = tmp_path / "markers"
     marker_dir.mkdir()
     paths = []
-    for i, n_frames in enumerate((70, 40, 55)):
+    for i, n_frames in enumerate((70, 40, 55, 30, 45)):
         t, pos = synthetic_motion(layout, names, n_frames, seed=20 + i, noise_mm=0.05)
         paths.append(marker_dir / f"b0{i + 1}.parquet")
         write_markers(paths[-1], f"SPK-full-b0{i + 1}", layout, names, t, pos)
     outputs = {}
-    for jobs in (1, 2):
+    for jobs in (1, 2, 3):
         face, summary = tmp_path / f"face{jobs}", tmp_path / f"s{jobs}.json"
         args = [
             "facemap", "--mesh", str(OBJ), "--placement", str(PLACEMENT),
@@ -828,11 +829,11 @@ def test_cli_worker_pool_writes_the_same_bytes(tmp_path, layout):
         assert main(args) == 0
         outputs[jobs] = {p.name: p.read_bytes() for p in face.iterdir()}
         outputs[jobs]["summary"] = summary.read_bytes()
-    assert len(outputs[1]) == 7
+    assert len(outputs[1]) == 11
     assert outputs[2] == outputs[1]
+    assert outputs[3] == outputs[1]
     records = json.loads(outputs[2]["summary"])
-    assert [r["utterance_id"] for r in records] == ["SPK-full-b01", "SPK-full-b02",
-                                                    "SPK-full-b03"]  # fmt: skip
+    assert [r["utterance_id"] for r in records] == [f"SPK-full-b0{i}" for i in range(1, 6)]
 
 
 def test_cli_refuses_bad_requests(tmp_path, capsys, layout):
