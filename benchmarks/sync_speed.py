@@ -14,7 +14,8 @@ of the baseline's standard errors, and whether the two JSONs are the same bytes.
 I/O per job: ``rchar`` (bytes the job asked ``read``/``pread`` for, page-cache hits
 included; memory-mapped reads are not in it) and ``read_bytes`` (bytes that came from
 the disk, mapped pages included), from the job's own ``/proc/self/io`` at exit. They
-depend on what the page cache holds, so both sources read the same files in turn.
+depend on what the page cache holds, so both sources read the same files in turn, and
+which of them goes first alternates from take to take and run to run.
 Start-up: ``--startup N`` also times ``corpus-tools sync --help`` N times per source
 (the imports a job pays before it reads a byte).
 
@@ -229,13 +230,20 @@ def main() -> None:
         outs = {name: tmp / f"out-{i}" for i, name in enumerate(sources)}
         for o in outs.values():
             o.mkdir()
-        for r in rows:  # takes outer, sources inner: both see the same load
-            for name, src in sources.items():
-                dv, dat = raw / args.pattern / r["dv"], raw / args.pattern / r["dat"]
-                runs = [
-                    _run_job(src, dv, dat, r["take"], outs[name])
-                    for _ in range(args.repeat)
-                ]
+        names = list(sources)
+        for i_take, r in enumerate(rows):  # takes outer, sources inner: the same load
+            dv, dat = raw / args.pattern / r["dv"], raw / args.pattern / r["dat"]
+            by_source: dict[str, list[dict]] = {name: [] for name in names}
+            for i in range(args.repeat):
+                # who goes first alternates: the first run may find the DV out of the
+                # page cache (see disk MB), the second finds it in
+                order = names if (i_take + i) % 2 == 0 else names[::-1]
+                for name in order:
+                    by_source[name].append(
+                        _run_job(sources[name], dv, dat, r["take"], outs[name])
+                    )
+            for name in names:
+                runs = by_source[name]
                 res = runs[-1]["result"]
                 figures[name][r["take"]] = {
                     "wall_s": [x["wall_s"] for x in runs],
@@ -259,7 +267,8 @@ def main() -> None:
             print(f"\nworktree against {args.baseline} (medians):")
             for take, b in base.items():
                 print(_moved(take, b, new[take]))
-            for key, unit in (("wall_s", "s"), ("cpu_s", "s"), ("rchar_mb", "MB")):
+            keys = (("wall_s", "s"), ("cpu_s", "s"), ("rchar_mb", "MB"))
+            for key, unit in (*keys, ("disk_read_mb", "MB")):
                 tot = {k: sum(_med(f[key]) for f in v.values()) for k, v in figures.items()}
                 ratio = tot["worktree"] / tot[args.baseline[:12]]
                 print(

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import errno
 import functools
-import itertools
 import mmap
 import os
 import subprocess
@@ -292,32 +291,48 @@ def read_frame_audio_samples(path: str | os.PathLike[str]) -> np.ndarray:
     return dv_dif.audio_samples_per_frame(packs, found, path=dif.path)
 
 
-@functools.lru_cache(maxsize=8)
-def _sample_starts_cached(path: str, _identity: tuple[int, ...]) -> np.ndarray:
-    dif = open_dif(path, (0, 1))
-    packs, found = dv_dif.audio_source_packs(dif)
-    rate, channels, bits = dv_dif.audio_format(packs, found)
-    if (rate, channels, bits) != (AUDIO_RATE_HZ, AUDIO_CHANNELS, 16):
-        raise CorpusError(
-            f"DV audio is {rate} Hz, {channels} channels, {bits}-bit; expected 48000 Hz "
-            "stereo 16-bit",
-            path=dif.path,
-        )
-    counts = dv_dif.audio_samples_per_frame(packs, found, path=dif.path)
-    other = np.flatnonzero((packs[:, 4] & 0x3F) != (packs[0, 4] & 0x3F))
+def _frame_counts(
+    path: str, packs: np.ndarray, found: np.ndarray, first: int, ref: int | None
+) -> tuple[np.ndarray, int]:
+    """Samples per frame of frames ``first, ...`` from their AAUX source packs, checked.
+
+    ``ref`` is frame 0's format byte (pack byte 4), None when these rows start at frame
+    0: then the format must be 48 kHz stereo 16-bit. Every frame must have a pack, the
+    format of frame 0 and at most 1620 samples. Returns the counts and ``ref``.
+    """
+    if ref is None:
+        rate, channels, bits = dv_dif.audio_format(packs, found)
+        if (rate, channels, bits) != (AUDIO_RATE_HZ, AUDIO_CHANNELS, 16):
+            raise CorpusError(
+                f"DV audio is {rate} Hz, {channels} channels, {bits}-bit; expected "
+                "48000 Hz stereo 16-bit",
+                path=path,
+            )
+    counts = dv_dif.audio_samples_per_frame(packs, found, path=path, first=first)
+    if ref is None:
+        ref = int(packs[0, 4])
+    other = np.flatnonzero((packs[:, 4] & 0x3F) != (ref & 0x3F))
     if other.size:
         raise CorpusError(
-            f"frame {int(other[0])} changes the audio format (AAUX source pack); "
+            f"frame {first + int(other[0])} changes the audio format (AAUX source pack); "
             "expected 48000 Hz stereo 16-bit throughout",
-            path=dif.path,
+            path=path,
         )
     big = np.flatnonzero(counts > dv_dif.AUDIO_VALUES_PER_FRAME // AUDIO_CHANNELS)
     if big.size:
         raise CorpusError(
-            f"frame {int(big[0])} announces {int(counts[big[0]])} audio samples, more "
-            "than a frame holds",
-            path=dif.path,
+            f"frame {first + int(big[0])} announces {int(counts[big[0]])} audio samples, "
+            "more than a frame holds",
+            path=path,
         )
+    return counts, ref
+
+
+@functools.lru_cache(maxsize=8)
+def _sample_starts_cached(path: str, _identity: tuple[int, ...]) -> np.ndarray:
+    dif = open_dif(path, (0, 1))
+    packs, found = dv_dif.audio_source_packs(dif)
+    counts, _ = _frame_counts(dif.path, packs, found, 0, None)
     starts = np.concatenate([[0], np.cumsum(counts)])
     starts.setflags(write=False)
     return starts
@@ -363,6 +378,9 @@ _DECODE_CHUNK_FRAMES = 64
 """Frames mapped and decoded at once (7.7 MB): bounded memory, few numpy calls."""
 
 
+_FULL_COUNTS = np.full(_DECODE_CHUNK_FRAMES, dv_dif.AUDIO_VALUES_PER_FRAME // 2)
+
+
 def _iter_decoded(path: str, first: int, stop: int) -> Iterator[np.ndarray]:
     """Decoded int16 (m, 2) audio of frames ``[first, stop)``, chunk by chunk.
 
@@ -371,7 +389,42 @@ def _iter_decoded(path: str, first: int, stop: int) -> Iterator[np.ndarray]:
     one chunk is mapped at a time, so the mapped page cache adds at most 7.7 MB to the RSS.
     """
     counts = np.diff(_sample_starts(path))
+    for chunk in _iter_mapped(path, first, stop, counts):
+        yield chunk[2]
+
+
+def _iter_checked(path: str, n_frames: int) -> Iterator[np.ndarray]:
+    """:func:`_iter_decoded` of the whole file, each chunk's frames checked as it is read.
+
+    The frame heads (:func:`dv_dif.check_frame_heads`) and the audio counts (the AAUX
+    source packs, :func:`_frame_counts`) come from the mapped chunk itself, so a file is
+    read once, in order, instead of once per frame for each of them beforehand (the
+    pages they sit on are read for the audio anyway: there is an audio block every
+    1,280 bytes of a frame). A bad frame is refused, with the same message, when its
+    chunk is reached.
+    """
+    ref: int | None = None
+    for a, b, pcm, heads, packs, found in _iter_mapped(path, 0, n_frames, None):
+        dv_dif.check_frame_heads(path, heads, a)
+        counts, ref = _frame_counts(path, packs, found, a, ref)
+        per = dv_dif.AUDIO_VALUES_PER_FRAME // 2
+        keep = np.arange(per)[None, :] < counts[:, None]
+        yield pcm.reshape(b - a, per, AUDIO_CHANNELS)[keep]
+
+
+def _iter_mapped(
+    path: str, first: int, stop: int, counts: np.ndarray | None
+) -> Iterator[tuple[int, int, np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+    """Chunks ``(a, b, pcm, heads, packs, found)`` of frames ``[first, stop)``, mapped.
+
+    ``pcm`` is :func:`dv_dif.decode_audio` of frames ``[a, b)`` with ``counts[a:b]``
+    samples each, or all 1620 values of every frame when ``counts`` is None; then
+    ``heads`` (their first :data:`dv_dif.HEAD_BYTES`) and their AAUX source packs
+    are copied out too (empty otherwise). Nothing returned refers to the map, which
+    is closed before the chunk is handed on.
+    """
     gran = mmap.ALLOCATIONGRANULARITY
+    none = np.zeros((0, 0), np.uint8)
     with open(path, "rb") as fh:
         for a in range(first, stop, _DECODE_CHUNK_FRAMES):
             b = min(a + _DECODE_CHUNK_FRAMES, stop)
@@ -388,13 +441,18 @@ def _iter_decoded(path: str, first: int, stop: int) -> Iterator[np.ndarray]:
                 ) from None
             try:
                 frames = np.frombuffer(mm, np.uint8, (b - a) * DV_FRAME_BYTES, skip)
-                pcm = dv_dif.decode_audio(
-                    frames.reshape(b - a, DV_FRAME_BYTES), counts[a:b]
-                )
+                frames = frames.reshape(b - a, DV_FRAME_BYTES)
+                if counts is None:
+                    pcm = dv_dif.decode_audio(frames, _FULL_COUNTS[: b - a])
+                    heads = np.array(frames[:, : dv_dif.HEAD_BYTES])
+                    packs, found = dv_dif.frames_audio_source_packs(frames)
+                else:
+                    pcm = dv_dif.decode_audio(frames, counts[a:b])
+                    heads = packs = found = none
                 del frames
             finally:
                 mm.close()
-            yield pcm
+            yield a, b, pcm, heads, packs, found
 
 
 def _decode_range(path: str, first: int, stop: int) -> np.ndarray:
@@ -452,18 +510,28 @@ def iter_dv_audio(path: str | os.PathLike[str], block_samples: int) -> Iterator[
     length. The blocks concatenate to ``read_dv_audio(path)``:
     ``audio_samples_for_frames(n_frames)`` samples in all (the decoded audio,
     zero-padded by at most 2 samples at the end); the last block may be shorter.
+    The file is read once, in order: each chunk's frame heads and audio source packs
+    are checked as it is decoded, so a bad frame is refused (as :func:`read_dv_audio`
+    refuses it) when the stream reaches it.
     """
     if block_samples <= 0:
         raise ValueError(f"block_samples must be positive, got {block_samples}")
-    dif = open_dif(path)
+    dif = open_dif(path, (0, 1))  # the rest is checked chunk by chunk
     wanted = audio_samples_for_frames(dif.n_frames)
-    short = max(0, wanted - int(_sample_starts(dif.path)[-1]))
-    tail = np.zeros((short, AUDIO_CHANNELS), np.int16)  # the padding, if any
+    decoded = 0
+
+    def chunks() -> Iterator[np.ndarray]:
+        nonlocal decoded
+        for pcm in _iter_checked(dif.path, dif.n_frames):
+            decoded += pcm.shape[0]
+            yield pcm
+        if decoded < wanted:  # the padding
+            yield np.zeros((wanted - decoded, AUDIO_CHANNELS), np.int16)
+
     parts: list[np.ndarray] = []
     held = 0  # samples in parts
     sent = 0  # samples yielded
-    chunks = _iter_decoded(dif.path, 0, dif.n_frames)
-    for pcm in itertools.chain(chunks, [tail] if tail.shape[0] else []):
+    for pcm in chunks():
         pcm = pcm[: wanted - sent - held]
         parts.append(pcm)
         held += pcm.shape[0]

@@ -236,6 +236,18 @@ def open_dif(
     first, stop = max(int(first), 0), min(int(stop), n_frames)
     stop = max(stop, first)
     head_all = read_frame_bytes(path, range(first, stop), 0, HEAD_BYTES)
+    check_frame_heads(path, head_all, first)
+    return DifFile(path=path, n_frames=n_frames, first=first, head=head_all)
+
+
+def check_frame_heads(path: str, head_all: np.ndarray, first: int) -> None:
+    """Refuse frames ``first, first + 1, ...`` whose head is not NTSC DV25's.
+
+    ``head_all`` is ``(m, >= 81)`` uint8, the first bytes of each frame. Every frame
+    must start with a DIF header block of sequence 0 with the 525/60 flag and one
+    channel (25 Mbit/s), followed by a subcode block; the refusal names the first
+    frame that does not (:class:`CorpusError`).
+    """
     starts = head_all[:, :4]
     ok = _is_header_id(starts[:, 0], starts[:, 1], starts[:, 2])
     ok &= (head_all[:, DIF_BLOCK_BYTES] >> 5) == 1  # block 1 is subcode
@@ -256,7 +268,6 @@ def open_dif(
         raise CorpusError(
             "50 Mbit/s DV (two channels per frame), expected 25 Mbit/s NTSC DV", path=path
         )
-    return DifFile(path=path, n_frames=n_frames, first=first, head=head_all)
 
 
 def _bcd(byte: np.ndarray, tens_mask: int) -> tuple[np.ndarray, np.ndarray]:
@@ -371,16 +382,33 @@ def audio_source_packs(
     stop = dif.n_frames if stop is None else int(stop)
     packs = read_frame_bytes(dif.path, range(start, stop), _AS_PACK_OFFSET, 5)
     found = packs[:, 0] == PACK_AUDIO_SOURCE
+    for k in np.flatnonzero(~found):
+        _search_audio_source_pack(
+            read_frame(dif.path, start + int(k)), packs, found, int(k)
+        )
+    return packs, found
+
+
+def frames_audio_source_packs(frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`audio_source_packs` of whole frames in memory, ``(m, 120000)`` uint8."""
+    packs = np.array(frames[:, _AS_PACK_OFFSET : _AS_PACK_OFFSET + 5])
+    found = packs[:, 0] == PACK_AUDIO_SOURCE
+    for k in np.flatnonzero(~found):
+        _search_audio_source_pack(frames[k], packs, found, int(k))
+    return packs, found
+
+
+def _search_audio_source_pack(
+    frame: np.ndarray, packs: np.ndarray, found: np.ndarray, k: int
+) -> None:
+    """Row ``k`` of ``packs``/``found``: the first AAUX source pack in any audio block."""
     seq = np.arange(NTSC_SEQUENCES, dtype=np.int64)[:, None] * SEQUENCE_BYTES
     all_offs = (seq + _AAUX_PACK_OFFSETS[None, :]).ravel()
-    for k in np.flatnonzero(~found):
-        frame = read_frame(dif.path, start + int(k))
-        hit = np.flatnonzero(frame[all_offs] == PACK_AUDIO_SOURCE)
-        if hit.size:
-            o = int(all_offs[hit[0]])
-            packs[k] = frame[o : o + 5]
-            found[k] = True
-    return packs, found
+    hit = np.flatnonzero(frame[all_offs] == PACK_AUDIO_SOURCE)
+    if hit.size:
+        o = int(all_offs[hit[0]])
+        packs[k] = frame[o : o + 5]
+        found[k] = True
 
 
 def audio_format(packs: np.ndarray, found: np.ndarray) -> tuple[int, int, int]:
@@ -398,14 +426,15 @@ def audio_format(packs: np.ndarray, found: np.ndarray) -> tuple[int, int, int]:
 
 
 def audio_samples_per_frame(
-    packs: np.ndarray, found: np.ndarray, *, path: str
+    packs: np.ndarray, found: np.ndarray, *, path: str, first: int = 0
 ) -> np.ndarray:
     """Audio samples (per channel) that each frame carries, from its AAUX source pack.
 
     Locked 48 kHz NTSC audio cycles 1600, 1602, 1602, 1602, 1602 (8008 per 5 frames).
+    Row ``i`` is frame ``first + i`` (the number a refusal names).
     """
     if not found.all():
-        k = int(np.flatnonzero(~found)[0])
+        k = first + int(np.flatnonzero(~found)[0])
         raise CorpusError(f"frame {k} has no audio source pack (AAUX 0x50)", path=path)
     smp = (packs[:, 4] >> 3) & 0x07
     base = np.zeros(len(packs), dtype=np.int64)

@@ -480,3 +480,45 @@ def test_refuses_audio_format_change_mid_file(tmp_path, take):
     data.tofile(path)
     with pytest.raises(CorpusError, match="frame 11 changes the audio format"):
         dv.read_dv_audio(path)
+
+
+def _long_copy(tmp_path: Path, take, name: str) -> tuple[Path, np.ndarray]:
+    """The take's frames three times over (120 frames: two decode chunks of 64 and more)."""
+    data = np.tile(np.fromfile(take[0], np.uint8).reshape(N, dv.DV_FRAME_BYTES), (3, 1))
+    return tmp_path / name, data
+
+
+def test_iter_audio_over_chunks_matches_read(tmp_path, take):
+    path, data = _long_copy(tmp_path, take, "long.dv")
+    data.tofile(path)
+    blocks = list(dv.iter_dv_audio(path, 7000))
+    np.testing.assert_array_equal(np.concatenate(blocks), dv.read_dv_audio(path))
+
+
+@pytest.mark.parametrize(
+    "fault, message",
+    [
+        ("head", "wrong frame size: no DIF header at frame 100"),
+        ("format", "frame 100 changes the audio format"),
+        ("no_pack", "frame 70 has no audio source pack"),
+    ],
+)
+def test_iter_audio_refuses_a_bad_frame_past_the_first_chunk(
+    tmp_path, take, fault, message
+):
+    """The stream checks each chunk's frames as it reads them, naming the frame."""
+    path, data = _long_copy(tmp_path, take, f"{fault}.dv")
+    if fault == "head":
+        data[100, 0] = 0x9F  # section type 4 (video) where the header block belongs
+    elif fault == "format":
+        at = (6 + 16 * 3) * 80 + 3 + 4  # byte 4 of the usual AAUX source pack
+        data[100, at] = (data[100, at] & 0xF8) | 1
+    else:
+        seq = np.arange(10)[:, None] * 12_000
+        offs = (seq + (6 + 16 * np.arange(9))[None, :] * 80 + 3).ravel()
+        data[70, offs] = 0x51  # every audio block's pack: not a source pack
+    data.tofile(path)
+    with pytest.raises(CorpusError, match=message):
+        list(dv.iter_dv_audio(path, 5000))
+    with pytest.raises(CorpusError, match=message):  # the range reader: the same words
+        dv.read_dv_audio(path)
