@@ -1,16 +1,19 @@
 """Shared fixtures: the repository root, the shared test data, one sample session.
 
-The sample session is generated once per test run (session scope) and shared by every
+The sample session is made once per test run (session scope) and shared by every
 test module that needs real raw files; generating it per module would multiply the
-suite's run time.
+suite's run time. The shared sample build generates the same session with its own
+``sample`` job, so once that build has started the session is copied from it
+(:func:`sample_session`).
 
-Run in parallel with pytest-xdist (``pytest -n 2``) the suite still generates that
+Run in parallel with pytest-xdist (``pytest -n 2``) the suite still makes that
 session once: the workers share it through a file lock in the run's temporary root
 (:func:`shared_tmp`). Tests are handed to the workers a module at a time (a module's
 fixtures are built once); every test that reads the shared sample build goes to one
 worker with the others (it builds it once, and the tests that edit and restore its
-files never race the ones that read them); the modules that build a corpus go first
-(:func:`pytest_xdist_make_scheduler`).
+files never race the ones that read them); that build goes first, then the modules
+that do not read the sample session (the other worker's work while the build makes
+it), then the other builds (:func:`pytest_xdist_make_scheduler`, :func:`_rank`).
 """
 
 from __future__ import annotations
@@ -77,8 +80,10 @@ parallel run they go to one worker together (checked at collection)."""
 
 BUILDS_FIRST = ("tests/workflow/test_propose_build.py",)
 """Modules that make whole builds of their own, longest first: a parallel run starts
-them (after the shared sample build's tests) before the short tests, so that no long
-build is left to run alone at the end."""
+them (after the shared sample build's tests and the modules that do not read the
+sample session) before the other tests, so that no long build is left to run alone at
+the end. They read the sample session, which the shared sample build's first job
+makes on the other worker meanwhile (:func:`sample_session`)."""
 
 
 def _module_of(nodeid: str) -> str:
@@ -91,12 +96,17 @@ def _work_unit(nodeid: str) -> str:
     return "sample_build" if module in SAMPLE_BUILD_MODULES else module
 
 
-def _rank(nodeid: str) -> int:
+def _rank(nodeid: str, session_modules: set[str]) -> int:
+    """The shared sample build's modules; then those that do not read the sample
+    session (the other worker's work while that build generates it); then
+    :data:`BUILDS_FIRST`; then the rest."""
     module = _module_of(nodeid)
     if module in SAMPLE_BUILD_MODULES:
         return 0
+    if module not in session_modules:
+        return 1
     return (
-        1 + BUILDS_FIRST.index(module) if module in BUILDS_FIRST else len(BUILDS_FIRST) + 1
+        2 + BUILDS_FIRST.index(module) if module in BUILDS_FIRST else len(BUILDS_FIRST) + 2
     )
 
 
@@ -123,8 +133,9 @@ def pytest_xdist_make_scheduler(config: pytest.Config, log):
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]):
     """Every test of the shared sample build must be in a module listed in
-    :data:`SAMPLE_BUILD_MODULES`; in an xdist worker the builds go first (those
-    modules, then :data:`BUILDS_FIRST`). Without workers the order is as collected."""
+    :data:`SAMPLE_BUILD_MODULES`; in an xdist worker the modules go in the order of
+    :func:`_rank`. Without workers the order is as collected."""
+    session_modules = set()
     for item in items:
         names = getattr(item, "fixturenames", ())
         uses_build = "sample_build" in names or "sample_build_made" in names
@@ -133,8 +144,10 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
                 f"{item.nodeid} reads the shared sample build: add its module to "
                 "SAMPLE_BUILD_MODULES in tests/conftest.py"
             )
+        if "sample_session" in names:
+            session_modules.add(_module_of(item.nodeid))
     if os.environ.get("PYTEST_XDIST_WORKER"):
-        items.sort(key=lambda item: _rank(item.nodeid))  # stable within a rank
+        items.sort(key=lambda item: _rank(item.nodeid, session_modules))  # stable
 
 
 def shared_tmp(tmp_path_factory: pytest.TempPathFactory) -> Path:
@@ -157,19 +170,70 @@ def run_lock(path: Path) -> Iterator[None]:
             fcntl.flock(handle, fcntl.LOCK_UN)
 
 
+SAMPLE_RAW = "sample-build-raw.txt"
+"""In the run's temporary root (:func:`shared_tmp`): the path of the shared sample
+build's raw session, written when that build starts."""
+
+SAMPLE_BUILD_DONE = "sample-build.done"
+"""In the run's temporary root: written when the shared sample build has ended."""
+
+
+def _session_from_the_build(shared: Path, dest: Path, wait_s: float = 1800) -> bool:
+    """Copy the shared sample build's raw session to ``dest``; False if there is none.
+
+    That build's ``sample`` rule generates the very session :func:`sample_session`
+    would (``corpus-tools sample --seed 2004 --items sample`` with every pattern and
+    speaker ``SAMPLE``: the same bytes), and in a parallel run it is being made on
+    the other worker. So this waits (at most ``wait_s``) while the build runs and
+    the session is not there yet, and copies it (real copies: tests of the build edit
+    its cut lists and restore them). A copy whose tables differ from the committed
+    ``config/sample/SAMPLE/`` ones (the generator's, checked by test_end_to_end),
+    e.g. one taken during such an edit, is thrown away: False.
+    """
+    import shutil
+    import time
+
+    pointer = shared / SAMPLE_RAW
+    if not pointer.is_file():
+        return False
+    raw = Path(pointer.read_text(encoding="utf-8"))
+    ready = raw / "truth" / "session.json"  # the generator renames the whole tree in
+    deadline = time.monotonic() + wait_s
+    while not ready.is_file():
+        if (shared / SAMPLE_BUILD_DONE).is_file() or time.monotonic() > deadline:
+            return False
+        time.sleep(1.0)
+    tmp = dest.with_name(dest.name + ".copying")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    shutil.copytree(raw, tmp)
+    tables = [f"{p}/{name}" for p in SAMPLE_PATTERNS for name in ("takes.tsv", "cuts.tsv")]
+    committed = REPO / "config" / "sample" / "SAMPLE"
+    if any((tmp / t).read_bytes() != (committed / t).read_bytes() for t in tables):
+        shutil.rmtree(tmp)
+        return False
+    tmp.rename(dest)
+    return True
+
+
 @pytest.fixture(scope="session")
 def sample_session(tmp_path_factory) -> Path:
     """The default sample session (seed 2004, every pattern), generated once per run.
 
     The probe, plan and segment tests all read it; generating it per module would
     multiply the suite's time by the number of modules. Parallel workers share one
-    (the first to need it generates it, under a lock).
+    (the first to need it makes it, under a lock), and when the shared sample build
+    (:func:`sample_build_made`) has started, that build's own ``sample`` rule makes
+    it: it is copied from there (:func:`_session_from_the_build`) instead of being
+    generated a second time.
     """
     from corpus_tools.sample.session import generate_session
 
-    root = shared_tmp(tmp_path_factory) / "sample-session-2004"
+    shared = shared_tmp(tmp_path_factory)
+    root = shared / "sample-session-2004"
     with run_lock(root.parent / "sample-session-2004.lock"):
-        if not (root / "truth" / "session.json").is_file():  # generated atomically
+        ready = (root / "truth" / "session.json").is_file()  # generated atomically
+        if not ready and not _session_from_the_build(shared, root):
             generate_session(root, seed=2004, items="sample", patterns=SAMPLE_PATTERNS)
     return root
 
@@ -323,7 +387,15 @@ def sample_build_made(tmp_path_factory) -> tuple[Path, dict | None]:
     committed = work / "manifests" / release
     if committed.exists():
         shutil.rmtree(committed)
-    record = kill_and_resume(work, root / "killed-runs.log")
+    spk = yaml.safe_load((work / "config/speakers/SAMPLE.yaml").read_text())
+    shared = shared_tmp(tmp_path_factory)
+    same = spk.get("sample") == {"seed": 2004, "items": "sample"} and spk["id"] == "SAMPLE"
+    if same and tuple(spk["patterns"]) == SAMPLE_PATTERNS:  # sample_session's own
+        (shared / SAMPLE_RAW).write_text(str(work / spk["raw"]), encoding="utf-8")
+    try:  # its sample rule makes the suite's sample_session (see there)
+        record = kill_and_resume(work, root / "killed-runs.log")
+    finally:
+        (shared / SAMPLE_BUILD_DONE).write_text("", encoding="utf-8")
     (root / "kill-record.json").write_text(json.dumps(record, indent=1), encoding="utf-8")
     assert record["returncode"] == 0, record["output"][-4000:]
     return work, record

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
+import os
+import shutil
 from pathlib import Path
 
 import yaml
@@ -63,24 +63,12 @@ def test_unlisted_speaker_file_is_refused(tmp_path):
     assert "F99" in result.stderr + result.stdout
 
 
-def test_second_speaker_takes_one_file_and_one_line(tmp_path):
+def test_second_speaker_takes_one_file_and_one_line(tmp_path, sample_session):
+    """A captured session of one pattern (hard links to the suite's sample session's
+    forehead files) added as speaker F02: its file and one line in the config."""
     work = copy_workflow(tmp_path / "wf")
     raw = tmp_path / "raw" / "F02"
-    subprocess.run(
-        [
-            str(Path(sys.executable).parent / "corpus-tools"),
-            "sample",
-            str(raw),
-            "--speaker",
-            "F02",
-            "--patterns",
-            "forehead",
-            "--seed",
-            "7",
-        ],
-        check=True,
-        capture_output=True,
-    )
+    shutil.copytree(sample_session / "forehead", raw / "forehead", copy_function=os.link)
     (work / "config/speakers/F02.yaml").write_text(
         yaml.safe_dump(
             {
