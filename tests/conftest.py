@@ -78,12 +78,12 @@ SAMPLE_BUILD_MODULES = (
 """The modules whose tests read the shared sample build (:func:`sample_build`): in a
 parallel run they go to one worker together (checked at collection)."""
 
-BUILDS_FIRST = ("tests/workflow/test_propose_build.py",)
-"""Modules that make whole builds of their own, longest first: a parallel run starts
-them (after the shared sample build's tests and the modules that do not read the
-sample session) before the other tests, so that no long build is left to run alone at
-the end. They read the sample session, which the shared sample build's first job
-makes on the other worker meanwhile (:func:`sample_session`)."""
+BUILDS_FIRST = ("tests/workflow/test_propose_build.py", "tests/sync/test_sync.py")
+"""The long modules that read the sample session, longest first (a whole build of its
+own; the 30-minute sync case): a parallel run starts them (after the shared sample
+build's tests and the modules that do not read the sample session) before the other
+tests, so that no long module is left to run alone at the end. The sample session is
+made meanwhile by the shared sample build's first job (:func:`sample_session`)."""
 
 
 def _module_of(nodeid: str) -> str:
