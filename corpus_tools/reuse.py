@@ -19,6 +19,12 @@ caller's :mod:`corpus_tools.atomic` writes), and a link is atomic, so a killed j
 leaves a store that is merely incomplete. File identities (:func:`file_identity`) are
 device, inode, size and modification time: every stage writes a new file by rename,
 so changed bytes mean a new identity.
+
+The store also hashes (SHA-256) each file it keeps, right after the job wrote it and
+while its bytes are in the page cache, and keeps the digests by stat key in
+``<store>/digests.tsv`` (:mod:`corpus_tools.digests`); a file linked back keeps its
+inode and so its digest. The release reads these tables instead of hashing the payload
+again (:mod:`corpus_tools.release.digest_cache`).
 """
 
 from __future__ import annotations
@@ -31,6 +37,16 @@ from pathlib import Path
 from typing import Any
 
 from corpus_tools.atomic import write_text_atomic
+from corpus_tools.digests import (
+    StatKey,
+    digest_if_unchanged,
+    read_digest_table,
+    stat_key,
+    write_digest_table,
+)
+
+#: the digest table of a store (one per take job), beside its kind directories
+DIGESTS_NAME = "digests.tsv"
 
 _CODE: str | None = None
 
@@ -87,13 +103,22 @@ def fingerprint(*parts: Any) -> str:
 class ReuseStore:
     """Hard links to a take job's files by utterance fingerprint (see the module).
 
-    ``root`` None is a store that never has anything (reuse off).
+    ``root`` None is a store that never has anything (reuse off). ``digests`` False: no
+    digest table (files that never enter a release, e.g. the viewer's pages).
     """
 
-    def __init__(self, root: str | os.PathLike[str] | None) -> None:
+    def __init__(
+        self, root: str | os.PathLike[str] | None, *, digests: bool = True
+    ) -> None:
         self.root = None if root is None else Path(root)
         self._used: set[Path] = set()
         self.reused = 0
+        self._hashing = digests and self.root is not None
+        self._digests_known: dict[StatKey, str] = {}
+        if self._hashing:
+            assert self.root is not None
+            self._digests_known = read_digest_table(self.root / DIGESTS_NAME)
+        self._digests: dict[StatKey, str] = {}
 
     def _entry(self, kind: str, final: Path, key: str) -> Path:
         assert self.root is not None
@@ -112,6 +137,10 @@ class ReuseStore:
             final.parent.mkdir(parents=True, exist_ok=True)
             final.unlink(missing_ok=True)
             os.link(entries[kind], final)
+            if self._hashing:
+                linked = stat_key(os.stat(final))
+                if linked in self._digests_known:
+                    self._digests[linked] = self._digests_known[linked]
         self._used.update(entries.values())
         self.reused += 1
         return True
@@ -120,6 +149,11 @@ class ReuseStore:
         """Store links to the complete files ``finals`` (kind -> path) under ``key``."""
         if self.root is None:
             return
+        if self._hashing:
+            for final in finals.values():
+                digest = digest_if_unchanged(final)
+                if digest is not None:
+                    self._digests[digest[0]] = digest[1]
         for kind, final in finals.items():
             entry = self._entry(kind, final, key)
             entry.parent.mkdir(parents=True, exist_ok=True)
@@ -151,8 +185,13 @@ class ReuseStore:
         self._used.add(entry)
 
     def prune(self) -> None:
-        """Remove every stored file this run neither fetched nor kept."""
-        if self.root is None or not self.root.is_dir():
+        """Remove every stored file this run neither fetched nor kept, and write the
+        digest table of the files it fetched or kept."""
+        if self.root is None:
+            return
+        if self._hashing:
+            write_digest_table(self.root / DIGESTS_NAME, self._digests)
+        if not self.root.is_dir():
             return
         for kind_dir in self.root.iterdir():
             if not kind_dir.is_dir():

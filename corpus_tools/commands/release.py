@@ -68,6 +68,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParse
         help="reuse the SHA-256 of files unchanged (inode, size, mtime) since the last "
         "run, kept in this file (default: hash every file)",
     )  # fmt: skip
+    p.add_argument(
+        "--digest-seeds", nargs="*", default=[], metavar="DIGESTS.tsv",
+        help="digest tables the take jobs wrote (their reuse stores' digests.tsv): "
+        "a file with the same inode, size and mtime is not hashed again; missing "
+        "tables are ignored",
+    )  # fmt: skip
     about = p.add_argument_group(
         "dataset card and croissant.json (config corpus:); without --describe neither "
         "is written"
@@ -134,10 +140,15 @@ def run(args: argparse.Namespace) -> int:
         date=args.date,
         mode=mode,
         digest_cache=args.digest_cache,
+        digest_seeds=args.digest_seeds,
         about=about,
         layouts=layouts,
     )
     print(result.summary())
+    print(
+        f"file digests: {result.digests_reused} known (take jobs' tables or the cache), "
+        f"{result.digests_hashed} hashed here"
+    )
     if args.receipt:
         text = json.dumps(result.to_dict(), indent=2, sort_keys=True) + "\n"
         write_text_atomic(args.receipt, text)

@@ -179,6 +179,9 @@ class ReleaseResult:
         Staging paths of temporary files left by killed writers
         (:func:`corpus_tools.atomic.is_temp_name`): removed (release and record modes) or
         ignored (check mode); never part of the payload.
+    digests_reused, digests_hashed
+        Payload files whose digest came from the cache or the take jobs' tables, and
+        files read and hashed by the release itself.
     """
 
     name: str
@@ -194,6 +197,8 @@ class ReleaseResult:
     transfer: str | None = None
     record_diff: ManifestDiff | None = None
     stale_temps: tuple[str, ...] = ()
+    digests_reused: int = 0
+    digests_hashed: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (a receipt for a workflow rule); paths as strings."""
@@ -602,6 +607,7 @@ def assemble_release(
     mode: Mode = "release",
     tools: Mapping[str, str] | None = None,
     digest_cache: str | os.PathLike[str] | None = None,
+    digest_seeds: Sequence[str | os.PathLike[str]] = (),
     about: About | None = None,
     layouts: Mapping[str, Sequence[Mapping[str, str]]] | None = None,
 ) -> ReleaseResult:
@@ -640,6 +646,12 @@ def assemble_release(
         A :class:`~corpus_tools.release.digest_cache.DigestCache` file: files whose inode,
         size and modification time are unchanged since the last release are not hashed again
         (an incremental rebuild re-hashes only what its jobs rewrote). None hashes all.
+    digest_seeds
+        More digest tables, only read: the take jobs' (a
+        :class:`corpus_tools.reuse.ReuseStore` hashes each file it keeps right after the
+        job wrote it), so the release takes their digests instead of reading the files
+        again. Trusted only for a file with
+        the same inode, size and modification time (:mod:`corpus_tools.digests`).
     about
         Description, licence, citation… (config ``corpus:``): with it the bag also gets
         ``croissant.json`` (:mod:`corpus_tools.release.croissant`) and the dataset card
@@ -683,7 +695,7 @@ def assemble_release(
         bag_info_extra=bag_info_extra, about=about, layouts=layouts,
     )  # fmt: skip
     payload = [f"data/{rel}" for rel in rels] + [f"data/{INDEX_NAME}"]
-    cache = DigestCache(digest_cache)
+    cache = DigestCache(digest_cache, digest_seeds)
 
     if mode != "release":
         with tempfile.TemporaryDirectory(prefix="corpus-index-") as td:
@@ -707,7 +719,7 @@ def assemble_release(
         cache.save()
         return _result(name, version, status, None, record_dir, content, table, None,
                        None if diff is None or diff.identical else diff,
-                       stale)  # fmt: skip
+                       stale, cache)  # fmt: skip
 
     if corpus_root is None:
         raise CorpusError("release mode needs a corpus root directory")
@@ -744,7 +756,7 @@ def assemble_release(
     _write_record(record_dir, content)
     cache.save()
     return _result(
-        name, version, status, target, record_dir, content, table, how, None, stale
+        name, version, status, target, record_dir, content, table, how, None, stale, cache
     )
 
 
@@ -759,6 +771,7 @@ def _result(
     transfer: str | None,
     diff: ManifestDiff | None,
     stale: Sequence[str] = (),
+    cache: DigestCache | None = None,
 ) -> ReleaseResult:
     return ReleaseResult(
         name=name,
@@ -774,4 +787,6 @@ def _result(
         transfer=transfer,
         record_diff=diff,
         stale_temps=tuple(stale),
+        digests_reused=0 if cache is None else cache.hits,
+        digests_hashed=0 if cache is None else cache.misses,
     )

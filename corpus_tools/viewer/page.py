@@ -211,7 +211,9 @@ def write_pages(
         shutil.rmtree(files, ignore_errors=True)
         if media_bytes(utts) > embed_max_mb * 1e6:
             files.mkdir()
-            store = ReuseStore(None if reuse_dir is None else Path(reuse_dir) / files.stem)
+            store = ReuseStore(
+                None if reuse_dir is None else Path(reuse_dir) / files.stem, digests=False
+            )
             payloads = [linked_payload(u, files, store) for u in utts]
             store.prune()
         else:

@@ -16,7 +16,17 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "corpus_tools"
 
-BASE = ("errors", "checks", "cpu", "atomic", "timecode", "textio", "products", "reuse")
+BASE = (
+    "errors",
+    "checks",
+    "cpu",
+    "atomic",
+    "timecode",
+    "textio",
+    "products",
+    "digests",
+    "reuse",
+)
 LAYERS = (
     "base",
     "io",

@@ -59,6 +59,7 @@ def test_all_kinds_or_nothing_and_prune(tmp_path: Path) -> None:
     left = sorted(
         p.relative_to(tmp_path / "store").as_posix()
         for p in (tmp_path / "store").rglob("*.*")
+        if p.parent != tmp_path / "store"  # the kind directories, not digests.tsv
     )
     assert [p.split(".")[0] for p in left] == ["audio/a01", "video/a01"]
     assert store2.reused == 1
@@ -71,3 +72,52 @@ def test_no_store_reuses_nothing(tmp_path: Path) -> None:
     assert not store.fetch("k", finals) and store.fetch_record("k", "a01") is None
     store.prune()
     assert sorted(os.listdir(tmp_path)) == ["audio", "video"]
+
+
+def _sha(data: bytes) -> str:
+    import hashlib
+
+    return hashlib.sha256(data).hexdigest()
+
+
+def test_store_keeps_the_digests_of_kept_and_fetched_files(tmp_path: Path) -> None:
+    from corpus_tools.digests import read_digest_table, stat_key
+    from corpus_tools.reuse import DIGESTS_NAME
+
+    store_dir = tmp_path / "store"
+    store = ReuseStore(store_dir)
+    a = _files(tmp_path / "run1", "a01", b"a")
+    b = _files(tmp_path / "run1", "a02", b"b")
+    ka, kb = fingerprint("a01"), fingerprint("a02")
+    store.keep(ka, a)
+    store.keep(kb, b)
+    store.prune()
+    table = read_digest_table(store_dir / DIGESTS_NAME)
+    # one entry per kept file, keyed by its stat, the SHA-256 of its bytes (hashlib)
+    want = {stat_key(os.stat(p)): _sha(p.read_bytes()) for p in [*a.values(), *b.values()]}
+    assert table == want
+
+    # next run: a01 linked back (its digest carried over), a02 written anew
+    store2 = ReuseStore(store_dir)
+    a2 = {k: tmp_path / "run2" / p.parent.name / p.name for k, p in a.items()}
+    assert store2.fetch(ka, a2)
+    b2 = _files(tmp_path / "run2", "a02", b"B, changed")
+    kb2 = fingerprint("a02 changed")
+    store2.keep(kb2, b2)
+    store2.prune()
+    table2 = read_digest_table(store_dir / DIGESTS_NAME)
+    want2 = {
+        stat_key(os.stat(p)): _sha(p.read_bytes()) for p in [*a2.values(), *b2.values()]
+    }
+    assert table2 == want2
+    # the old a02 files' entries are gone with them
+    assert not any(stat_key(os.stat(p)) in table2 for p in b.values())
+
+
+def test_store_without_digests_writes_no_table(tmp_path: Path) -> None:
+    from corpus_tools.reuse import DIGESTS_NAME
+
+    store = ReuseStore(tmp_path / "store", digests=False)
+    store.keep(fingerprint("a01"), _files(tmp_path / "run1", "a01", b"a"))
+    store.prune()
+    assert not (tmp_path / "store" / DIGESTS_NAME).exists()

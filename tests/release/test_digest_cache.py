@@ -79,3 +79,44 @@ def test_release_with_cache_equals_release_without(tmp_path: Path) -> None:
     fresh = build(tmp_path / "c3", staging, records, version="1.0.1")
     assert plain.root_sha256 == cached.root_sha256
     assert again.root_sha256 == fresh.root_sha256 != plain.root_sha256
+
+
+def test_seed_tables_are_used_only_for_the_same_file(tmp_path: Path) -> None:
+    """A take job's table spares the release the hashing, but never for another file."""
+    from corpus_tools.digests import stat_key, write_digest_table
+
+    root = tmp_path / "staging"
+    files = {f"a/{i}.bin": os.urandom(2000 + i) for i in range(4)}
+    for rel, data in files.items():
+        write_bytes_atomic(root / rel, data)
+    seed = tmp_path / "take" / "digests.tsv"
+    write_digest_table(
+        seed, {stat_key(os.stat(root / r)): _sha(d) for r, d in files.items()}
+    )
+    # a.bin 0 rewritten after the take job hashed it: new inode, the seed must not match
+    new0 = os.urandom(2000)
+    write_bytes_atomic(root / "a/0.bin", new0)
+    cache_file = tmp_path / "digests.tsv"
+    cache = DigestCache(cache_file, [seed, tmp_path / "missing.tsv"])
+    got = cache.hash_files(root, files)
+    assert got["a/0.bin"].sha256 == _sha(new0)
+    assert all(got[r].sha256 == _sha(files[r]) for r in ("a/1.bin", "a/2.bin", "a/3.bin"))
+    assert (cache.hits, cache.misses) == (3, 1)
+    cache.save()
+    # the cache file now holds all four (the seed is only read)
+    assert len(cache_file.read_text().splitlines()) == 1 + len(files)
+    assert len(seed.read_text().splitlines()) == 1 + len(files)
+
+
+def test_a_wrong_seed_digest_is_trusted_for_its_stat_key(tmp_path: Path) -> None:
+    """What the seed is for: the release does not read the file (shown by a digest
+    that is deliberately not the file's); `corpus-tools verify` is the check that reads."""
+    from corpus_tools.digests import stat_key, write_digest_table
+
+    root = tmp_path / "staging"
+    write_bytes_atomic(root / "x.bin", b"payload")
+    seed = tmp_path / "seed.tsv"
+    write_digest_table(seed, {stat_key(os.stat(root / "x.bin")): "0" * 64})
+    cache = DigestCache(None, [seed])
+    assert cache.hash_files(root, ["x.bin"])["x.bin"].sha256 == "0" * 64
+    assert (cache.hits, cache.misses) == (1, 0)

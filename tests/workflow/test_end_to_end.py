@@ -59,6 +59,32 @@ def test_release_matches_the_committed_record(build):
     assert diff.identical, "the sample corpus changed:\n" + diff.summary()
 
 
+def test_release_takes_the_digests_the_take_jobs_made(build):
+    """The take jobs hash what they write; the release hashes only its index. The
+    digests are checked by hashlib on the released files here, and by bagit above."""
+    import hashlib
+    import os
+
+    from corpus_tools.digests import read_digest_table, stat_key
+
+    log = (build / "logs/release" / f"{RELEASE}.log").read_text()
+    manifest = (build / "corpus" / RELEASE / "manifest-sha256.txt").read_text()
+    lines = [line.split("  ", 1) for line in manifest.splitlines()]
+    assert f"file digests: {len(lines) - 1} known" in log and "1 hashed here" in log
+    tables: dict = {}
+    for table in (build / "results/reuse").glob("*/*/*/*/digests.tsv"):
+        tables.update(read_digest_table(table))
+    released = 0
+    for sha, rel in lines:
+        path = build / "corpus" / RELEASE / rel
+        if rel == "data/utterances.parquet":
+            continue
+        entry = tables.get(stat_key(os.stat(path)))
+        assert entry == hashlib.sha256(path.read_bytes()).hexdigest() == sha, rel
+        released += 1
+    assert released == len(lines) - 1
+
+
 def test_sync_offsets_within_a_quarter_millisecond_at_both_ends(build):
     truth_dir = _truth(build) / "truth"
     with open(truth_dir / "sync.tsv", newline="") as handle:

@@ -368,6 +368,16 @@ def reuse_dir(speaker, pattern, take, stage):
     return f"results/reuse/{speaker}/{pattern}/{take}/{stage}"
 
 
+def take_digest_tables():
+    """Every take job's digest table (corpus_tools.reuse.DIGESTS_NAME in its reuse
+    store): the SHA-256 of the files it wrote, which the release need not hash again."""
+    return [
+        f"{reuse_dir(sid, pattern, take, stage)}/digests.tsv"
+        for sid, pattern, take in TAKES
+        for stage in take_stages(pattern)
+    ]
+
+
 def take_record(speaker, pattern, take, stage):
     """The record a take job writes last (a JSON list, one entry per utterance)."""
     return f"results/{speaker}/{pattern}/records/{take}.{stage}.json"

@@ -29,6 +29,9 @@ rule release:
         # file hashes reused when inode, size and mtime are unchanged (a cache, not an
         # output: an incremental rebuild re-hashes only the files its jobs rewrote)
         digests="results/release/digests.tsv",
+        # the take jobs' digests of the files they wrote (hashed while in the page
+        # cache; caches too, trusted only for the same inode, size and mtime)
+        seeds=take_digest_tables(),
         name=config["corpus"]["name"],
         version=config["corpus"]["version"],
         root=config["corpus"].get("root", "corpus"),
@@ -42,4 +45,4 @@ rule release:
         " --corpus-root {params.root:q} --name {params.name:q}"
         " --version {params.version:q} --manifests-dir manifests {params.texts}"
         " {params.date} --digest-cache {params.digests:q} {params.describe}"
-        " --receipt {output:q} > {log:q} 2>&1"
+        " --receipt {output:q} --digest-seeds {params.seeds:q} > {log:q} 2>&1"
