@@ -352,7 +352,7 @@ def map_motion(assignment: Assignment, motion_mm: np.ndarray) -> np.ndarray:
     n_vertices = w.shape[0]
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = acc[:, :3, :] / acc[:, 3:, :]  # (V, 3, F)
-    ratio[np.broadcast_to(acc[:, 3:, :] <= _EPS, ratio.shape)] = np.nan
+    np.copyto(ratio, np.nan, where=acc[:, 3:, :] <= _EPS)  # cheaper than a mask index
     # one 2-D transposed copy into (F, V, 3): cheaper than dividing through a 3-D view
     flat = np.ascontiguousarray(ratio.reshape(n_vertices * 3, n_frames).T)
     return flat.reshape(n_frames, n_vertices, 3)
