@@ -47,8 +47,9 @@ rule facemap:
         "results/benchmarks/{speaker}/{pattern}/facemap/{take}.tsv"
     wildcard_constraints:
         pattern=FACE_PATTERNS,
-    # two worker processes (same bytes as one): a lone take job, e.g. after one
-    # changed cut, uses both cores; in a full -c2 build it changes little
+    # this process and one worker map utterances (same bytes as one process): a lone
+    # take job, e.g. after one changed cut, uses both cores; in a full -c2 build it
+    # changes little
     threads: 2
     resources:
         mem_mb=1200,
