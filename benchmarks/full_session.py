@@ -577,24 +577,33 @@ def _sum(values: list[float | None]) -> float | None:
     return round(sum(vals), 1) if vals else None
 
 
-def stage_table(jobs: list[dict[str, Any]], procs: list[ProcRecord]) -> dict[str, Any]:
+def stage_table(
+    jobs: list[dict[str, Any]],
+    procs: list[ProcRecord],
+    rusage: list[ProcRecord] | None = None,
+) -> dict[str, Any]:
     """Per rule family: jobs, time, CPU, peak RSS, bytes written against bytes declared.
 
     ``sum_s``/``max_s``/``cpu_s``/``io_out_mb`` are from the benchmark TSVs (Snakemake
     samples the job's process tree); ``proc_cpu_s``, ``wchar_mb`` and ``max_hwm_mb`` from
     the poller's last look at each ``corpus-tools`` process (its own counters).
     ``declared_mb`` is what the stage must write: the size of its jobs' declared outputs.
+    ``exact_cpu_s`` (with ``rusage``, :func:`read_rusage`) is the CPU the stage's commands
+    reported themselves, their children included: the figure to trust (Snakemake's
+    ``cpu_time`` samples the tree and misses short-lived children).
     """
     table: dict[str, Any] = {}
     for fam in sorted({j["family"] for j in jobs}, key=_stage_order):
         rows = [j for j in jobs if j["family"] == fam]
         seen = [p for p in procs if _proc_family(p) == fam]
+        exact = [p for p in rusage or [] if _proc_family(p) == fam]
         table[fam] = {
             "jobs": len(rows),
             "sum_s": _sum([r["s"] for r in rows]),
             "max_s": _max([r["s"] for r in rows]),
             "cpu_s": _sum([r["cpu_time_s"] for r in rows]),
             "proc_cpu_s": round(sum(p.cpu_s for p in seen), 1) if seen else None,
+            "exact_cpu_s": round(sum(p.cpu_s for p in exact), 1) if exact else None,
             "max_rss_mb": _max([r["max_rss_mb"] for r in rows]),
             "max_hwm_mb": _max([p.hwm_mb for p in seen]),
             "io_in_mb": _sum([r["io_in_mb"] for r in rows]),
@@ -629,6 +638,29 @@ def _proc_family(rec: ProcRecord) -> str:
     if rec.stage == "facemap" and rec.key.endswith(".png"):
         return "facemap_figure"
     return rec.stage.replace("-", "_")  # qc-take: the qc_take rules
+
+
+def read_rusage(path: Path) -> list[ProcRecord]:
+    """The ``CORPUS_TOOLS_RUSAGE`` lines of a build (:mod:`corpus_tools.cli`): one record
+    per finished ``corpus-tools`` command with its exact CPU (own + waited-for children:
+    facemap's workers, ffmpeg) and peak RSS; ``first_s``/``last_s`` are not known (0)."""
+    out = []
+    try:
+        lines = path.read_text().splitlines()
+    except OSError:
+        return out
+    for line in lines:
+        try:
+            rec = json.loads(line)
+        except ValueError:
+            continue
+        stage_key = _corpus_tools_job(["python", "corpus-tools", *rec["argv"]])
+        if stage_key is None:
+            continue
+        out.append(
+            ProcRecord(*stage_key, 0.0, 0.0, hwm_mb=rec["maxrss_mb"], cpu_s=rec["cpu_s"])
+        )
+    return out
 
 
 def job_stats(text: str) -> dict[str, int]:
@@ -931,7 +963,8 @@ def print_report(fig: dict[str, Any]) -> None:
     for name, value in rows:
         print(f"{name:44s} {value:>14s}")
     print()
-    print("per stage (rule family; benchmark TSVs + the poller; 'decl.' = the size of the")
+    print("per stage (rule family; benchmark TSVs + the poller; CPU s = the commands' own")
+    print("getrusage with their children (CORPUS_TOOLS_RUSAGE); 'decl.' = the size of the")
     print("outputs the stage's jobs declare, what it must write; wch/decl = bytes written")
     print("by its processes (wchar) per byte declared; MB/s = declared MB per job second):")
     print(
@@ -940,7 +973,10 @@ def print_report(fig: dict[str, Any]) -> None:
         f"{'wch/decl':>8s} {'MB/s':>5s}"
     )
     for fam, st in b["stages"].items():
-        cpu = st["cpu_s"] if st["cpu_s"] is not None else st["proc_cpu_s"]
+        cpu = next(
+            (st.get(k) for k in ("exact_cpu_s", "cpu_s", "proc_cpu_s") if st.get(k)),
+            None,
+        )
         written = st["wchar_mb"] if st["wchar_mb"] is not None else st["io_out_mb"]
         ratio = (
             f"{written / st['declared_mb']:.2f}"
@@ -962,6 +998,12 @@ def print_report(fig: dict[str, Any]) -> None:
             f"{_fmt(bare['cpu_s'])} s CPU, {bare['job_stats'].get('total')} jobs, load "
             f"mean {bare['load_mean']}; summed job s: "
             + ", ".join(f"{fam} {_fmt(st['sum_s'])}" for fam, st in bare["stages"].items())
+        )
+        print(
+            "  CPU s per stage (the commands' own getrusage, children included): "
+            + ", ".join(
+                f"{fam} {_fmt(st.get('exact_cpu_s'))}" for fam, st in bare["stages"].items()
+            )
         )
     print()
     fams = fig.get("take_families", list(TAKE_FAMILIES))
@@ -1165,7 +1207,8 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
 
     def snake(name: str, *extra: str, poller: Poller | None = None) -> RunResult:
         cmd = [sm, *extra]
-        return run(cmd, cwd=wf, env=env, log=logs / f"{name}.log", poller=poller)
+        senv = {**env, "CORPUS_TOOLS_RUSAGE": str(logs / f"{name}.rusage.jsonl")}
+        return run(cmd, cwd=wf, env=senv, log=logs / f"{name}.log", poller=poller)
 
     quick_cpu: dict[str, float] = {}
 
@@ -1224,7 +1267,7 @@ def benchmark(args: argparse.Namespace, work: Path, logs: Path) -> dict[str, Any
     jobs = read_benchmarks(wf, log_text=build_text)
     procs = list(poller.procs.values())
     stats = job_stats(build_text)
-    stages = stage_table(jobs, procs)
+    stages = stage_table(jobs, procs, read_rusage(logs / "build.rusage.jsonl"))
     biggest = max(procs, key=lambda p: p.hwm_mb, default=None)
     biggest_bench = max(
         (j for j in jobs if j["max_rss_mb"] is not None),
@@ -1350,6 +1393,7 @@ def build_without_proxies(
     write_config(bare, view, proxies=False)
     benv = dict(env)
     benv["PYTHONPATH"] = str(bare) + os.pathsep + env.get("PYTHONPATH", "")
+    benv["CORPUS_TOOLS_RUSAGE"] = str(logs / "build_noproxy.rusage.jsonl")
     _step(f"build without MP4 proxies and viewer pages: snakemake -c{args.cores}")
     poller = Poller(time.monotonic())
     result = run(
@@ -1366,7 +1410,11 @@ def build_without_proxies(
         "cpu_s": result.cpu_s,
         "job_stats": job_stats(text),
         "load_mean": round(sum(loads) / len(loads), 2),
-        "stages": stage_table(jobs, list(poller.procs.values())),
+        "stages": stage_table(
+            jobs,
+            list(poller.procs.values()),
+            read_rusage(logs / "build_noproxy.rusage.jsonl"),
+        ),
     }
     if result.returncode != 0:
         out["log_tail"] = _tail(result.log, 80)

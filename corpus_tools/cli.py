@@ -5,12 +5,22 @@ Each stage lives in ``corpus_tools/commands/<stage>.py`` and exposes
 callable taking the parsed arguments and returning an exit code). Known bad input raises
 :class:`~corpus_tools.errors.CorpusError`; it is printed as one line naming the file and
 item, and the exit status is 2, never a traceback.
+
+With the environment variable ``CORPUS_TOOLS_RUSAGE`` set to a file path, each command
+appends one JSON line to that file when it ends: its arguments and its CPU time (user +
+system, seconds) and peak RSS, its own and its waited-for children's (worker processes,
+ffmpeg) from ``getrusage``. Benchmarks use it for exact CPU per stage
+(``benchmarks/full_session.py``); Snakemake's benchmark files sample the process tree
+and miss short-lived children.
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import json
+import os
+import resource
 import sys
 from collections.abc import Sequence
 
@@ -81,6 +91,35 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CorpusError as exc:
         print(f"corpus-tools {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        _record_rusage(argv)
+
+
+def _record_rusage(argv: Sequence[str]) -> None:
+    """Append this command's CPU time and peak RSS to ``$CORPUS_TOOLS_RUSAGE`` (if set)."""
+    path = os.environ.get("CORPUS_TOOLS_RUSAGE")
+    if not path:
+        return
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    line = json.dumps(
+        {
+            "argv": list(argv),
+            "pid": os.getpid(),
+            "cpu_s": round(own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime, 3),
+            "own_cpu_s": round(own.ru_utime + own.ru_stime, 3),
+            "maxrss_mb": round(max(own.ru_maxrss, kids.ru_maxrss) / 1024, 1),
+        }
+    )
+    try:
+        # one write() of one line in append mode: concurrent jobs do not interleave
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        try:
+            os.write(fd, (line + "\n").encode())
+        finally:
+            os.close(fd)
+    except OSError:
+        pass  # a measurement aid: never fail the command for it
 
 
 if __name__ == "__main__":
