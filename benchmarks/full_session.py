@@ -632,12 +632,14 @@ def _proc_family(rec: ProcRecord) -> str:
     """The rule family of a polled process (``facemap --figure`` alone: the figure rule).
 
     A ``corpus-tools <stage>`` process counts for the family of the same name (``-`` as
-    ``_``): true of every stage so far; a new stage whose sub-command and rule family
-    differ gets no poller figures (its benchmark TSV figures are still there).
+    ``_``), except ``tape-drift`` (rule ``fit_tape_drift``) and ``view`` (``viewer``); a
+    new stage whose sub-command and rule family differ gets no poller figures until it is
+    named here (its benchmark TSV figures are still there).
     """
     if rec.stage == "facemap" and rec.key.endswith(".png"):
         return "facemap_figure"
-    return rec.stage.replace("-", "_")  # qc-take: the qc_take rules
+    renamed = {"tape-drift": "fit_tape_drift", "view": "viewer"}
+    return renamed.get(rec.stage, rec.stage.replace("-", "_"))  # qc-take: qc_take
 
 
 def read_rusage(path: Path) -> list[ProcRecord]:
