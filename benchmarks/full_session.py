@@ -1432,7 +1432,8 @@ def _proxy_line(stages: dict[str, Any]) -> str:
     parts = []
     for fam in fams:
         st = stages[fam]
-        parts.append(f"{fam} {_fmt(st['sum_s'])} s job time, {_fmt(st['cpu_s'])} s CPU")
+        cpu = st.get("exact_cpu_s") or st["cpu_s"]
+        parts.append(f"{fam} {_fmt(st['sum_s'])} s job time, {_fmt(cpu)} s CPU")
     return "MP4 proxies: " + "; ".join(parts)
 
 
