@@ -36,10 +36,12 @@ def stat_key(st: os.stat_result) -> StatKey:
     return (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
 
 
-def sha256_hex(path: str | os.PathLike[str]) -> str:
-    """SHA-256 (lower-case hex) of a file, streamed (``hashlib.file_digest``)."""
+def sha256_and_size(path: str | os.PathLike[str]) -> tuple[str, int]:
+    """SHA-256 (lower-case hex) and size in bytes of a file, streamed
+    (``hashlib.file_digest``: memory does not grow with the file). Raises ``OSError``."""
     with open(path, "rb") as fh:
-        return hashlib.file_digest(fh, "sha256").hexdigest()
+        digest = hashlib.file_digest(fh, "sha256").hexdigest()
+        return digest, os.fstat(fh.fileno()).st_size
 
 
 def digest_if_unchanged(path: str | os.PathLike[str]) -> tuple[StatKey, str] | None:
@@ -48,7 +50,7 @@ def digest_if_unchanged(path: str | os.PathLike[str]) -> tuple[StatKey, str] | N
     Raises ``OSError`` when the file cannot be read.
     """
     key = stat_key(os.stat(path))
-    sha = sha256_hex(path)
+    sha, _ = sha256_and_size(path)
     return (key, sha) if stat_key(os.stat(path)) == key else None
 
 

@@ -77,16 +77,16 @@ def code_fingerprint() -> str:
 
 
 def file_identity(path: str | os.PathLike[str]) -> list[int] | None:
-    """``[device, inode, size, mtime_ns]`` of a file: a new file has a new identity.
+    """``[device, inode, size, mtime_ns]`` of a file (its stat key,
+    :func:`corpus_tools.digests.stat_key`): a new file has a new identity.
 
     None for a missing file (nothing is stored under it: the stage then reads the file
     and reports it missing in its own words).
     """
     try:
-        st = os.stat(path)
+        return list(stat_key(os.stat(path)))
     except FileNotFoundError:
         return None
-    return [st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns]
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:

@@ -37,6 +37,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from corpus_tools.digests import sha256_and_size
 from corpus_tools.errors import CorpusError
 
 MANIFEST_NAME = "manifest-sha256.txt"
@@ -66,11 +67,9 @@ class FileDigest:
 
 
 def sha256_file(path: str | os.PathLike[str]) -> FileDigest:
-    """Hash one file by streaming it (memory does not grow with the file size)."""
+    """Hash one file by streaming it (:func:`corpus_tools.digests.sha256_and_size`)."""
     try:
-        with open(path, "rb") as fh:
-            digest = hashlib.file_digest(fh, "sha256").hexdigest()
-            size = os.fstat(fh.fileno()).st_size
+        digest, size = sha256_and_size(path)
     except OSError as exc:
         raise CorpusError(f"cannot read file: {exc.strerror}", path=path) from exc
     return FileDigest(sha256=digest, size_bytes=size)
